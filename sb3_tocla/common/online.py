@@ -1,0 +1,489 @@
+"""The online one-step actor-critic loop shared by AC, CACLA, FAC and TOCLA.
+
+Every environment step: act with mu(S) + N(0, sigma^2), step the env, compute V(S') once, feed each
+env's return estimator (TD(0) or the K-bounded lambda-return), and for the states whose target
+became ready take one critic step on 0.5 (target - V(S))^2 and one actor step given by the
+algorithm's actor rule. An algorithm only says which return estimator its critic uses
+(:meth:`OnlineActorCritic._make_return_estimator`) and how its actor learns from the advantages
+(:meth:`OnlineActorCritic._train_actor`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import sys
+import time
+from collections import deque
+from collections.abc import Iterator
+from typing import Any, ClassVar, Protocol, TypeVar
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.utils import FloatSchedule, safe_mean, update_learning_rate
+
+from sb3_tocla.common.lambda_return import return_horizon as derive_return_horizon
+from sb3_tocla.common.policies import OnlineActorCriticPolicy
+
+__all__ = ["DivergenceError", "OnlineActorCritic", "ReturnEstimator"]
+
+SelfOnlineActorCritic = TypeVar("SelfOnlineActorCritic", bound="OnlineActorCritic")
+
+
+class DivergenceError(FloatingPointError):
+    """A network's loss became NaN or infinite during training."""
+
+
+class ReturnEstimator(Protocol):
+    """What the loop needs of a critic target: see :mod:`sb3_tocla.common.lambda_return`."""
+
+    horizon: int
+
+    def reset(self) -> None: ...
+
+    def step(self, reward: float, next_value: float, terminated: bool, truncated: bool) -> list[tuple[int, float]]: ...
+
+
+@contextlib.contextmanager
+def flush_denormals() -> Iterator[None]:
+    """
+    Treat subnormal floats as zero inside the block, and restore the previous mode after it.
+
+    With batch-1 updates many gradient entries are exactly zero, Adam's moments then decay into the
+    subnormal range, and CPU arithmetic on subnormals is several times slower.
+    """
+    # torch has no getter for the mode: a subnormal times one is zero only when it is on
+    previous = th.tensor([1e-39]).mul(1.0).item() == 0.0
+    th.set_flush_denormal(True)
+    try:
+        yield
+    finally:
+        th.set_flush_denormal(previous)
+
+
+def _check_learning_rate(name: str, value: float | Schedule) -> None:
+    start = value(1.0) if callable(value) else value
+    if not isinstance(start, (int, float)) or not math.isfinite(start) or start <= 0:
+        raise ValueError(f"{name} must be a positive float or a schedule returning one, got {value!r}")
+
+
+def _check_range(name: str, value: float, low: float, high: float, *, low_open: bool = False) -> None:
+    if not isinstance(value, (int, float)) or not (low < value <= high if low_open else low <= value <= high):
+        bracket = "(" if low_open else "["
+        raise ValueError(f"{name} must be a number in {bracket}{low}, {high}], got {value!r}")
+
+
+def resolve_return_horizon(
+    gamma: float, td_lambda: float, return_horizon: int | None, horizon_eta: float, max_return_horizon: int
+) -> int:
+    """
+    Check the Forward TD(lambda) parameters and return the horizon K to use.
+
+    :param gamma: discount factor
+    :param td_lambda: lambda, in [0, 1]
+    :param return_horizon: K given by the user, or None to derive it from ``horizon_eta``
+    :param horizon_eta: cut-off weight of the derived horizon, in (0, 1)
+    :param max_return_horizon: cap of the derived horizon, >= 1
+    :return: K
+    """
+    _check_range("td_lambda", td_lambda, 0.0, 1.0)
+    if not isinstance(max_return_horizon, (int, np.integer)) or max_return_horizon < 1:
+        raise ValueError(f"max_return_horizon must be an integer >= 1, got {max_return_horizon!r}")
+    if return_horizon is None:
+        return derive_return_horizon(gamma, td_lambda, horizon_eta, int(max_return_horizon))
+    if not isinstance(return_horizon, (int, np.integer)) or return_horizon < 1:
+        raise ValueError(f"return_horizon must be None or an integer >= 1, got {return_horizon!r}")
+    if gamma * td_lambda == 0.0 and return_horizon != 1:
+        raise ValueError(f"return_horizon must be 1 (or None) when gamma * td_lambda == 0, got {return_horizon!r}")
+    return int(return_horizon)
+
+
+class OnlineActorCritic(BaseAlgorithm):
+    """
+    Base class of the online actor-critic algorithms: one critic step and at most one actor step
+    per env and per environment step, with no rollout or replay buffer.
+
+    :param policy: the policy model to use (``"MlpPolicy"`` or a policy class)
+    :param env: the environment to learn from (if registered in Gym, can be str)
+    :param actor_learning_rate: Adam step size of the actor, a float or a schedule of the
+        remaining progress (from 1 to 0)
+    :param critic_learning_rate: Adam step size of the critic, a float or a schedule
+    :param gamma: discount factor, in [0, 1]
+    :param exploration_std: initial standard deviation sigma of the Gaussian exploration noise
+    :param exploration_decay: after every finished episode of an env, that env's sigma becomes
+        ``max(exploration_std_min, sigma * exploration_decay)``; in (0, 1]
+    :param exploration_std_min: the floor of sigma
+    :param normalize_observations: scale each observation dimension with finite bounds to [-1, 1]
+        (set it to False when a ``VecNormalize`` already normalises observations)
+    :param stats_window_size: window size for the rollout logging, in episodes
+    :param tensorboard_log: the log location for tensorboard (if None, no logging)
+    :param policy_kwargs: additional arguments passed to the policy on creation
+        (``net_arch``, ``activation_fn``, ``optimizer_class``, ``optimizer_kwargs``)
+    :param verbose: verbosity level: 0 no output, 1 info messages, 2 debug messages
+    :param seed: seed for the pseudo random generators (networks, exploration noise, env)
+    :param device: device (cpu, cuda, ...) on which the code should be run
+    :param _init_setup_model: whether or not to build the network at the creation of the instance
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": OnlineActorCriticPolicy}
+    policy: OnlineActorCriticPolicy
+    #: whether ``train/actor_update_fraction`` is logged (the CACLA rule updates only when delta > 0)
+    _logs_update_fraction: ClassVar[bool] = False
+
+    def __init__(
+        self,
+        policy: str | type[OnlineActorCriticPolicy],
+        env: GymEnv | str | None,
+        actor_learning_rate: float | Schedule,
+        critic_learning_rate: float | Schedule,
+        gamma: float = 0.99,
+        exploration_std: float = 1.0,
+        exploration_decay: float = 0.9995,
+        exploration_std_min: float = 0.1,
+        normalize_observations: bool = True,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ) -> None:
+        if isinstance(policy, str) and policy not in self.policy_aliases:
+            raise ValueError(f"policy must be one of {sorted(self.policy_aliases)} or a policy class, got {policy!r}")
+        super().__init__(
+            policy=policy,
+            env=env,
+            learning_rate=actor_learning_rate,
+            policy_kwargs=policy_kwargs,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            verbose=verbose,
+            device=device,
+            support_multi_env=True,
+            seed=seed,
+        )
+        if self.env is not None and not isinstance(self.action_space, spaces.Box):
+            raise ValueError(
+                f"{type(self).__name__} needs a continuous action space (gymnasium.spaces.Box), got {self.action_space}"
+            )
+        if self.env is not None and not (
+            isinstance(self.observation_space, spaces.Box) and len(self.observation_space.shape) == 1
+        ):
+            raise ValueError(
+                f"{type(self).__name__} needs a one-dimensional Box observation space, got {self.observation_space}"
+            )
+        _check_learning_rate("actor_learning_rate", actor_learning_rate)
+        _check_learning_rate("critic_learning_rate", critic_learning_rate)
+        _check_range("gamma", gamma, 0.0, 1.0)
+        if not isinstance(exploration_std, (int, float)) or not exploration_std > 0:
+            raise ValueError(f"exploration_std must be a positive number, got {exploration_std!r}")
+        if not isinstance(exploration_std_min, (int, float)) or not exploration_std_min > 0:
+            raise ValueError(f"exploration_std_min must be a positive number, got {exploration_std_min!r}")
+        _check_range("exploration_decay", exploration_decay, 0.0, 1.0, low_open=True)
+
+        self.actor_learning_rate = actor_learning_rate
+        self.critic_learning_rate = critic_learning_rate
+        self.gamma = gamma
+        self.exploration_std = exploration_std
+        self.exploration_decay = exploration_decay
+        self.exploration_std_min = exploration_std_min
+        self.normalize_observations = normalize_observations
+
+        # Per-env learning state, created at the first learn(); saved with the model.
+        self.exploration_stds: np.ndarray | None = None
+        self._return_estimators: list[ReturnEstimator] | None = None
+        self._pending: list[deque] | None = None
+        self._noise_rng = np.random.default_rng(seed)
+        self._n_actor_updates = 0
+        self._reset_train_stats()
+
+        if _init_setup_model:
+            self._setup_model()
+
+    # ---- what an algorithm defines -----------------------------------------------------------------
+
+    def _make_return_estimator(self) -> ReturnEstimator:
+        """The critic target of one env: TD(0) or the K-bounded lambda-return."""
+        raise NotImplementedError
+
+    def _train_actor(self, features: th.Tensor, actions: th.Tensor, advantages: np.ndarray, stds: np.ndarray) -> None:
+        """
+        The actor rule: update the actor from samples whose advantage is known.
+
+        :param features: scaled observations S, shape (m, obs_dim)
+        :param actions: actions A taken in S, shape (m, act_dim)
+        :param advantages: target - V(S), computed before the critic step, shape (m,)
+        :param stds: the exploration sigma under which each A was drawn, shape (m,)
+        """
+        raise NotImplementedError
+
+    def _train_log_extras(self) -> None:
+        """Record algorithm-specific ``train/`` values (called when logs are dumped)."""
+
+    # ---- model set-up ------------------------------------------------------------------------------
+
+    def _setup_model(self) -> None:
+        self.actor_lr_schedule = FloatSchedule(self.actor_learning_rate)
+        self.critic_lr_schedule = FloatSchedule(self.critic_learning_rate)
+        self.lr_schedule = self.actor_lr_schedule
+        # Seeds torch (network init) and the env; the exploration noise generator keeps its state,
+        # so that a loaded model goes on with the noise it would have drawn.
+        super().set_random_seed(self.seed)
+        self.policy = self.policy_class(  # type: ignore[assignment]
+            self.observation_space,
+            self.action_space,
+            self.actor_lr_schedule,
+            self.critic_lr_schedule,
+            normalize_observations=self.normalize_observations,
+            exploration_std=self.exploration_std,
+            **self.policy_kwargs,
+        )
+        self.policy = self.policy.to(self.device)
+        if self.exploration_stds is not None:
+            self.policy.exploration_std = float(self.exploration_stds[0])
+
+    def set_random_seed(self, seed: int | None = None) -> None:
+        """
+        Seed python, numpy, torch, the action space, the env and the exploration noise.
+
+        :param seed: the seed; None leaves the generators as they are
+        """
+        super().set_random_seed(seed)
+        if seed is not None:
+            self._noise_rng = np.random.default_rng(seed)
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        return ["policy", "policy.actor_optimizer", "policy.critic_optimizer"], []
+
+    def _setup_learn(
+        self,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        reset_num_timesteps: bool = True,
+        tb_log_name: str = "run",
+        progress_bar: bool = False,
+    ) -> tuple[int, BaseCallback]:
+        env_resets = reset_num_timesteps or self._last_obs is None
+        total_timesteps, callback = super()._setup_learn(
+            total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
+        )
+        if self.exploration_stds is None:
+            self.exploration_stds = np.full(self.n_envs, float(self.exploration_std))
+        elif len(self.exploration_stds) != self.n_envs:
+            self.exploration_stds = np.resize(self.exploration_stds, self.n_envs)
+        if env_resets or self._return_estimators is None or len(self._return_estimators) != self.n_envs:
+            self._return_estimators = [self._make_return_estimator() for _ in range(self.n_envs)]
+            self._pending = [deque() for _ in range(self.n_envs)]
+        self._action_low = self.action_space.low.astype(np.float32).ravel()
+        self._action_high = self.action_space.high.astype(np.float32).ravel()
+        return total_timesteps, callback
+
+    # ---- the loop ----------------------------------------------------------------------------------
+
+    def learn(
+        self: SelfOnlineActorCritic,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 4,
+        tb_log_name: str = "",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfOnlineActorCritic:
+        """
+        Learn online for ``total_timesteps`` environment steps (summed over envs).
+
+        :param total_timesteps: the number of environment steps to train on
+        :param callback: callback(s) called at every step with the state of the algorithm
+        :param log_interval: dump the logs every ``log_interval`` finished episodes (None: never)
+        :param tb_log_name: the name of the run for tensorboard (default: the algorithm's name)
+        :param reset_num_timesteps: whether to reset the step counter and start new episodes
+        :param progress_bar: display a progress bar using tqdm and rich
+        :return: the trained model
+        """
+        total_timesteps, callback = self._setup_learn(
+            total_timesteps, callback, reset_num_timesteps, tb_log_name or type(self).__name__, progress_bar
+        )
+        callback.on_training_start(locals(), globals())
+        assert self.env is not None
+        with flush_denormals():
+            while self.num_timesteps < total_timesteps:
+                callback.on_rollout_start()
+                if not self._online_step(callback, log_interval):
+                    break
+                callback.on_rollout_end()
+        callback.on_training_end()
+        return self
+
+    def _online_step(self, callback: BaseCallback, log_interval: int | None) -> bool:
+        """One environment step of every env, and the updates it makes ready. False: stop training."""
+        assert self.env is not None and self.exploration_stds is not None
+        assert self._return_estimators is not None and self._pending is not None
+        policy = self.policy
+        self._update_current_progress_remaining(self.num_timesteps, self._total_timesteps)
+        update_learning_rate(policy.actor_optimizer, self.actor_lr_schedule(self._current_progress_remaining))
+        update_learning_rate(policy.critic_optimizer, self.critic_lr_schedule(self._current_progress_remaining))
+
+        # A_t = clip(mu(S_t) + N(0, sigma^2), low, high)
+        obs = self._last_obs
+        assert isinstance(obs, np.ndarray)
+        with th.no_grad():
+            mean = policy.actor_mean(policy.scale_observation(th.as_tensor(obs, device=self.device)))
+        mean_np = mean.cpu().numpy()
+        noise = self._noise_rng.standard_normal(mean_np.shape, dtype=np.float32)
+        noise *= self.exploration_stds[:, None].astype(np.float32)
+        actions = np.clip(mean_np + noise, self._action_low, self._action_high)
+
+        actions = actions.reshape((self.n_envs, *self.action_space.shape))
+        new_obs, rewards, dones, infos = self.env.step(actions)
+        self.num_timesteps += self.n_envs
+        self._update_info_buffer(infos, dones)
+
+        # Bootstrap value of S_{t+1}: 0 if terminated, V(S_{t+1}) otherwise, also at a time-limit
+        # truncation, where the VecEnv has already reset and S_{t+1} is the terminal observation.
+        terminated = dones.copy()
+        next_obs = new_obs
+        if dones.any():
+            next_obs = new_obs.copy()
+            for i in np.flatnonzero(dones):
+                if infos[i].get("TimeLimit.truncated", False):
+                    terminated[i] = False
+                    next_obs[i] = infos[i]["terminal_observation"]
+        with th.no_grad():
+            next_values = policy.value(policy.scale_observation(th.as_tensor(next_obs, device=self.device)))
+        next_values_np = next_values.cpu().numpy().astype(np.float64)
+
+        ready: list[list[tuple[np.ndarray, np.ndarray, float]]] = []
+        for i in range(self.n_envs):
+            pending = self._pending[i]
+            pending.append((obs[i], actions[i]))
+            targets = self._return_estimators[i].step(
+                float(rewards[i]), float(next_values_np[i]), bool(terminated[i]), bool(dones[i] and not terminated[i])
+            )
+            ready.append([(*pending.popleft(), target) for _, target in targets])
+
+        # Updates: one critic step (and actor step) per round, each round taking at most one ready
+        # state per env, oldest first (an episode end flushes up to K states of an env).
+        for r in range(max(map(len, ready))):
+            envs = [i for i in range(self.n_envs) if len(ready[i]) > r]
+            samples = [ready[i][r] for i in envs]
+            self._train(
+                np.stack([s[0] for s in samples]),
+                np.stack([s[1] for s in samples]),
+                np.array([s[2] for s in samples]),
+                self.exploration_stds[envs],
+            )
+
+        for i in np.flatnonzero(dones):
+            self.exploration_stds[i] = max(self.exploration_std_min, self.exploration_stds[i] * self.exploration_decay)
+            self._episode_num += 1
+            if log_interval is not None and self._episode_num % log_interval == 0:
+                self.dump_logs()
+        policy.exploration_std = float(self.exploration_stds[0])
+        self._last_obs = new_obs  # type: ignore[assignment]
+        self._last_episode_starts = dones
+        if self._vec_normalize_env is not None:
+            self._last_original_obs = self._vec_normalize_env.get_original_obs()
+
+        callback.update_locals(locals())
+        return callback.on_step()
+
+    def _train(self, obs: np.ndarray, actions: np.ndarray, targets: np.ndarray, stds: np.ndarray) -> None:
+        """One critic step toward ``targets`` and the actor rule, on a batch of ready states."""
+        policy = self.policy
+        features = policy.scale_observation(th.as_tensor(obs, device=self.device))
+        actions_t = th.as_tensor(actions, device=self.device, dtype=th.float32).reshape(len(actions), -1)
+        targets_t = th.as_tensor(targets, device=self.device, dtype=th.float32)
+
+        values = policy.value(features)
+        advantages = targets - values.detach().cpu().numpy()
+        critic_loss_value = 0.5 * float(np.mean(np.square(advantages)))
+        if not math.isfinite(critic_loss_value):
+            raise DivergenceError(
+                f"The critic diverged at step {self.num_timesteps}: its loss is {critic_loss_value}. "
+                "Try a smaller critic_learning_rate."
+            )
+        critic_loss = 0.5 * (targets_t - values).square().mean()
+        policy.critic_optimizer.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        policy.critic_optimizer.step()
+
+        self._train_actor(features, actions_t, advantages, stds)
+
+        self._n_updates += 1
+        self._stats["critic_loss"] += critic_loss_value * len(targets)
+        self._stats["td_error"] += float(advantages.sum())
+        self._stats["positive"] += int((advantages > 0).sum())
+        self._stats["samples"] += len(targets)
+
+    def _actor_step(self, features: th.Tensor, actions: th.Tensor, weights: np.ndarray) -> None:
+        """
+        One actor optimiser step on mean_i w_i 0.5 ||mu(S_i) - A_i||^2 (samples with w_i = 0 skipped;
+        none left: no step, so that Adam's momentum does not move the weights on its own).
+
+        :param features: scaled observations, shape (m, obs_dim)
+        :param actions: the actions taken, shape (m, act_dim)
+        :param weights: one weight per sample, shape (m,)
+        """
+        active = np.flatnonzero(weights)
+        if active.size == 0:
+            return
+        if active.size < len(weights):
+            index = th.as_tensor(active, device=self.device)
+            features, actions = features[index], actions[index]
+        weights_t = th.as_tensor(weights[active], device=self.device, dtype=th.float32)
+        mean = self.policy.actor_mean(features)
+        actor_loss = (weights_t * 0.5 * (mean - actions).square().sum(dim=1)).sum() / len(weights)
+        actor_loss_value = float(actor_loss.detach())
+        if not math.isfinite(actor_loss_value):
+            raise DivergenceError(
+                f"The actor diverged at step {self.num_timesteps}: its loss is {actor_loss_value}. "
+                "Try a smaller actor_learning_rate."
+            )
+        self.policy.actor_optimizer.zero_grad(set_to_none=True)
+        actor_loss.backward()
+        self.policy.actor_optimizer.step()
+        self._n_actor_updates += 1
+        self._stats["actor_loss"] += actor_loss_value
+        self._stats["actor_steps"] += 1
+
+    # ---- logging -----------------------------------------------------------------------------------
+
+    def _reset_train_stats(self) -> None:
+        self._stats = dict.fromkeys(("critic_loss", "td_error", "positive", "samples", "actor_loss", "actor_steps"), 0.0)
+
+    def dump_logs(self) -> None:
+        """Write the rollout, time and train statistics gathered since the last dump."""
+        assert self.ep_info_buffer is not None and self.exploration_stds is not None
+        time_elapsed = max((time.time_ns() - self.start_time) / 1e9, sys.float_info.epsilon)
+        fps = int((self.num_timesteps - self._num_timesteps_at_start) / time_elapsed)
+        self.logger.record("time/episodes", self._episode_num, exclude="tensorboard")
+        if len(self.ep_info_buffer) > 0 and len(self.ep_info_buffer[0]) > 0:
+            self.logger.record("rollout/ep_rew_mean", safe_mean([ep_info["r"] for ep_info in self.ep_info_buffer]))
+            self.logger.record("rollout/ep_len_mean", safe_mean([ep_info["l"] for ep_info in self.ep_info_buffer]))
+        if self.ep_success_buffer:
+            self.logger.record("rollout/success_rate", safe_mean(self.ep_success_buffer))
+        self.logger.record("time/fps", fps)
+        self.logger.record("time/time_elapsed", int(time_elapsed), exclude="tensorboard")
+        self.logger.record("time/total_timesteps", self.num_timesteps, exclude="tensorboard")
+
+        stats = self._stats
+        if stats["samples"] > 0:
+            self.logger.record("train/critic_loss", stats["critic_loss"] / stats["samples"])
+            self.logger.record("train/td_error", stats["td_error"] / stats["samples"])
+            if self._logs_update_fraction:
+                self.logger.record("train/actor_update_fraction", stats["positive"] / stats["samples"])
+        if stats["actor_steps"] > 0:
+            self.logger.record("train/actor_loss", stats["actor_loss"] / stats["actor_steps"])
+        self.logger.record("train/exploration_std", float(np.mean(self.exploration_stds)))
+        self.logger.record("train/actor_learning_rate", self.actor_lr_schedule(self._current_progress_remaining))
+        self.logger.record("train/critic_learning_rate", self.critic_lr_schedule(self._current_progress_remaining))
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self._train_log_extras()
+        self._reset_train_stats()
+        self.logger.dump(step=self.num_timesteps)

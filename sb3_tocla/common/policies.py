@@ -1,0 +1,157 @@
+"""The actor-critic policy shared by AC, CACLA, FAC and TOCLA: two separate MLPs, two optimisers."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
+from torch import nn
+
+__all__ = ["DEFAULT_ADAM_EPS", "OnlineActorCriticPolicy"]
+
+# Adam's epsilon for both networks. With batch-1 online updates most gradient entries are tiny, and
+# with eps = 1e-8 Adam turns each of them into a full-size step; 0.01 (the value the paper's authors
+# used) reproduces the paper's learning curves. See docs/policies.md for the measurement.
+DEFAULT_ADAM_EPS = 0.01
+
+
+def _mlp(in_dim: int, hidden: list[int], out_dim: int, activation_fn: type[nn.Module]) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for width in hidden:
+        layers += [nn.Linear(in_dim, width), activation_fn()]
+        in_dim = width
+    layers.append(nn.Linear(in_dim, out_dim))
+    return nn.Sequential(*layers)
+
+
+class OnlineActorCriticPolicy(BasePolicy):
+    """
+    Separate actor and critic MLPs, each with its own optimiser.
+
+    The actor outputs the mean of a Gaussian exploration policy, squashed into the action box
+    (tanh, then affine to [low, high]); its standard deviation is not learned but scheduled by the
+    algorithm (``exploration_std``). The critic outputs the state value V(s).
+
+    :param observation_space: observation space (a ``Box``)
+    :param action_space: action space (a ``Box`` with finite bounds)
+    :param actor_lr_schedule: learning-rate schedule of the actor
+    :param critic_lr_schedule: learning-rate schedule of the critic
+    :param net_arch: hidden layer widths, ``dict(pi=[...], vf=[...])``, or one list for both
+    :param activation_fn: activation function between hidden layers
+    :param normalize_observations: scale each observation dimension with finite bounds to [-1, 1]
+    :param optimizer_class: optimiser class, one instance per network
+    :param optimizer_kwargs: keyword arguments of the optimiser, without the learning rate
+        (default for Adam: ``eps=0.01, fused=True``)
+    :param exploration_std: standard deviation used by ``predict(deterministic=False)``
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Box,
+        actor_lr_schedule: Schedule,
+        critic_lr_schedule: Schedule,
+        net_arch: list[int] | dict[str, list[int]] | None = None,
+        activation_fn: type[nn.Module] = nn.ReLU,
+        normalize_observations: bool = True,
+        optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
+        optimizer_kwargs: dict[str, Any] | None = None,
+        exploration_std: float = 1.0,
+    ) -> None:
+        if not isinstance(observation_space, spaces.Box) or len(observation_space.shape) != 1:
+            raise ValueError(f"observation_space must be a one-dimensional Box, got {observation_space}")
+        if optimizer_kwargs is None:
+            optimizer_kwargs = {}
+            if optimizer_class in (th.optim.Adam, th.optim.AdamW):
+                # the fused kernel: same update as the default one, in one pass over the parameters
+                optimizer_kwargs = {"eps": DEFAULT_ADAM_EPS, "fused": True}
+        super().__init__(
+            observation_space,
+            action_space,
+            optimizer_class=optimizer_class,
+            optimizer_kwargs=optimizer_kwargs,
+            normalize_images=False,
+        )
+        if net_arch is None:
+            net_arch = dict(pi=[400, 300], vf=[400, 300])
+        if isinstance(net_arch, list):
+            net_arch = dict(pi=list(net_arch), vf=list(net_arch))
+        if set(net_arch) != {"pi", "vf"}:
+            raise ValueError(f"net_arch must be a list of widths or dict(pi=[...], vf=[...]), got {net_arch!r}")
+        self.net_arch = net_arch
+        self.activation_fn = activation_fn
+        self.normalize_observations = normalize_observations
+        self.exploration_std = exploration_std
+
+        obs_dim = int(observation_space.shape[0])
+        act_dim = int(np.prod(action_space.shape))
+        self.actor = _mlp(obs_dim, net_arch["pi"], act_dim, activation_fn)
+        self.critic = _mlp(obs_dim, net_arch["vf"], 1, activation_fn)
+        for module in self.modules():
+            if isinstance(module, nn.Linear):
+                nn.init.xavier_uniform_(module.weight)
+                nn.init.zeros_(module.bias)
+
+        # Observation scaling x -> 2 (x - low) / (high - low) - 1 on the dimensions with finite bounds.
+        low = observation_space.low.astype(np.float64)
+        high = observation_space.high.astype(np.float64)
+        finite = np.isfinite(low) & np.isfinite(high) & (high > low) & normalize_observations
+        scale = np.where(finite, 2.0 / np.where(finite, high - low, 1.0), 1.0)
+        offset = np.where(finite, -low * scale - 1.0, 0.0)
+        self.register_buffer("obs_scale", th.as_tensor(scale, dtype=th.float32), persistent=False)
+        self.register_buffer("obs_offset", th.as_tensor(offset, dtype=th.float32), persistent=False)
+        self.register_buffer("action_low", th.as_tensor(action_space.low, dtype=th.float32), persistent=False)
+        half_range = (action_space.high.astype(np.float64) - action_space.low) / 2.0
+        self.register_buffer("action_half_range", th.as_tensor(half_range, dtype=th.float32), persistent=False)
+
+        self.actor_optimizer = self.optimizer_class(
+            self.actor.parameters(), lr=actor_lr_schedule(1.0), **self.optimizer_kwargs
+        )
+        self.critic_optimizer = self.optimizer_class(
+            self.critic.parameters(), lr=critic_lr_schedule(1.0), **self.optimizer_kwargs
+        )
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(
+            dict(
+                net_arch=self.net_arch,
+                activation_fn=self.activation_fn,
+                normalize_observations=self.normalize_observations,
+                optimizer_class=self.optimizer_class,
+                optimizer_kwargs=self.optimizer_kwargs,
+                exploration_std=self.exploration_std,
+                actor_lr_schedule=self._dummy_schedule,
+                critic_lr_schedule=self._dummy_schedule,
+            )
+        )
+        return data
+
+    def scale_observation(self, obs: th.Tensor) -> th.Tensor:
+        """Map raw observations to the network input (finite bounds to [-1, 1])."""
+        return obs.float() * self.obs_scale + self.obs_offset
+
+    def actor_mean(self, features: th.Tensor) -> th.Tensor:
+        """The mean action mu(s) inside the action box, from scaled observations."""
+        return self.action_low + (th.tanh(self.actor(features)) + 1.0) * self.action_half_range
+
+    def value(self, features: th.Tensor) -> th.Tensor:
+        """The state value V(s), shape (batch,), from scaled observations."""
+        return self.critic(features).squeeze(-1)
+
+    def forward(self, obs: th.Tensor, deterministic: bool = False) -> th.Tensor:
+        return self._predict(obs, deterministic)
+
+    def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
+        mean = self.actor_mean(self.scale_observation(observation))  # type: ignore[arg-type]
+        if deterministic:
+            return mean
+        return mean + self.exploration_std * th.randn_like(mean)
+
+    def predict_values(self, obs: th.Tensor) -> th.Tensor:
+        """V(s) for raw observations, shape (batch,)."""
+        return self.value(self.scale_observation(obs))

@@ -1,0 +1,110 @@
+"""TOCLA: True Online Continuous Learning Automaton (Forward TD(lambda) critic, CACLA actor)."""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import torch as th
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv, Schedule
+
+from sb3_tocla.cacla.cacla import CACLA
+from sb3_tocla.common.lambda_return import KBoundedLambdaReturn
+from sb3_tocla.common.online import resolve_return_horizon
+from sb3_tocla.common.policies import OnlineActorCriticPolicy
+from sb3_tocla.tocla.policies import MlpPolicy
+
+
+class TOCLA(CACLA):
+    """
+    TOCLA, the True Online Continuous Learning Automaton (the TOCLA paper, SSCI 2020).
+
+    The critic learns by Forward TD(lambda), as in :class:`~sb3_tocla.FAC`: each state S_p is updated
+    K steps late (or at the end of its episode) toward its K-bounded lambda-return U. At that moment
+    the actor follows the CACLA rule: if U - V(S_p) > 0 (computed before the critic step), one step on
+    0.5 ||mu(S_p) - A_p||^2 with the stored action A_p.
+
+    :param policy: the policy model to use (``"MlpPolicy"`` or a policy class)
+    :param env: the environment to learn from (if registered in Gym, can be str)
+    :param actor_learning_rate: Adam step size of the actor, a float or a schedule of the
+        remaining progress (default: the paper's Table III value)
+    :param critic_learning_rate: Adam step size of the critic (default: Table III)
+    :param gamma: discount factor, in [0, 1]
+    :param td_lambda: lambda of the Forward TD(lambda) critic, in [0, 1] (default: Table III)
+    :param return_horizon: K, the number of steps after which a state is updated toward its
+        K-bounded lambda-return; None derives it: the smallest K with (gamma lambda)^K <= horizon_eta
+    :param horizon_eta: the cut-off weight that derives K, in (0, 1)
+    :param max_return_horizon: the cap of the derived K
+    :param variance_scaled: CACLA+Var: repeat the actor step ceil(delta / sqrt(var)) times, with var a
+        running average of delta^2 (van Hasselt and Wiering, 2007)
+    :param exploration_std: initial standard deviation sigma of the Gaussian exploration noise
+    :param exploration_decay: per finished episode, sigma <- max(exploration_std_min, sigma * decay)
+    :param exploration_std_min: the floor of sigma
+    :param normalize_observations: scale each observation dimension with finite bounds to [-1, 1]
+    :param stats_window_size: window size for the rollout logging, in episodes
+    :param tensorboard_log: the log location for tensorboard (if None, no logging)
+    :param policy_kwargs: additional arguments passed to the policy on creation
+    :param verbose: verbosity level: 0 no output, 1 info messages, 2 debug messages
+    :param seed: seed for the pseudo random generators
+    :param device: device (cpu, cuda, ...) on which the code should be run
+    :param _init_setup_model: whether or not to build the network at the creation of the instance
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy}
+
+    def __init__(
+        self,
+        policy: str | type[OnlineActorCriticPolicy] = "MlpPolicy",
+        env: GymEnv | str | None = None,
+        actor_learning_rate: float | Schedule = 2.59986294e-3,
+        critic_learning_rate: float | Schedule = 1.125209337e-3,
+        gamma: float = 0.99,
+        td_lambda: float = 0.5306405172,
+        return_horizon: int | None = None,
+        horizon_eta: float = 0.01,
+        max_return_horizon: int = 50,
+        variance_scaled: bool = False,
+        exploration_std: float = 1.0,
+        exploration_decay: float = 0.9995,
+        exploration_std_min: float = 0.1,
+        normalize_observations: bool = True,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ) -> None:
+        super().__init__(
+            policy,
+            env,
+            actor_learning_rate,
+            critic_learning_rate,
+            gamma=gamma,
+            exploration_std=exploration_std,
+            exploration_decay=exploration_decay,
+            exploration_std_min=exploration_std_min,
+            normalize_observations=normalize_observations,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            policy_kwargs=policy_kwargs,
+            verbose=verbose,
+            seed=seed,
+            device=device,
+            variance_scaled=variance_scaled,
+            _init_setup_model=False,
+        )
+        self.td_lambda = td_lambda
+        self.horizon_eta = horizon_eta
+        self.max_return_horizon = max_return_horizon
+        self.return_horizon = resolve_return_horizon(gamma, td_lambda, return_horizon, horizon_eta, max_return_horizon)
+        if _init_setup_model:
+            self._setup_model()
+
+    def _make_return_estimator(self) -> KBoundedLambdaReturn:
+        # critic target: the K-bounded lambda-return (Forward TD(lambda), van Seijen 2016)
+        return KBoundedLambdaReturn(self.gamma, self.td_lambda, self.return_horizon)
+
+    def _train_log_extras(self) -> None:
+        self.logger.record("train/return_horizon", self.return_horizon)
