@@ -335,6 +335,8 @@ class OnlineActorCritic(BaseAlgorithm):
         with th.no_grad():
             mean = policy.actor_mean(policy.scale_observation(th.as_tensor(obs, device=self.device)))
         mean_np = mean.cpu().numpy()
+        if not np.isfinite(mean_np).all():
+            raise DivergenceError(f"The actor diverged at step {self.num_timesteps + self.n_envs}: its output is {mean_np}.")
         noise = self._noise_rng.standard_normal(mean_np.shape, dtype=np.float32)
         noise *= self.exploration_stds[:, None].astype(np.float32)
         actions = np.clip(mean_np + noise, self._action_low, self._action_high)
@@ -357,6 +359,8 @@ class OnlineActorCritic(BaseAlgorithm):
         with th.no_grad():
             next_values = policy.value(policy.scale_observation(th.as_tensor(next_obs, device=self.device)))
         next_values_np = next_values.cpu().numpy().astype(np.float64)
+        if not np.isfinite(next_values_np).all():
+            raise DivergenceError(f"The critic diverged at step {self.num_timesteps}: V(S') is {next_values_np}.")
 
         ready: list[list[tuple[np.ndarray, np.ndarray, float]]] = []
         for i in range(self.n_envs):

@@ -1,0 +1,44 @@
+"""Learning, for real: each algorithm solves a small continuous task, and critics bootstrap at time limits."""
+
+import numpy as np
+import pytest
+import torch as th
+from conftest import ALGOS, SMALL_NET, ConstantReward, MoveToTarget
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.monitor import Monitor
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_learns_move_to_target(algo):
+    """Doing nothing scores about -5 and the best policy about -0.6: asking for > -1.2 needs learning."""
+    model = algo("MlpPolicy", MoveToTarget(), seed=0, exploration_std=0.5, policy_kwargs=SMALL_NET)
+    before, _ = evaluate_policy(model, Monitor(MoveToTarget()), n_eval_episodes=50, deterministic=True)
+    model.learn(3000)
+    after, _ = evaluate_policy(model, Monitor(MoveToTarget()), n_eval_episodes=50, deterministic=True)
+    assert after > -1.2, f"{algo.__name__} return {after:.2f} (before learning {before:.2f})"
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_learns_with_two_envs(algo):
+    env = make_vec_env(MoveToTarget, n_envs=2, seed=0)
+    model = algo("MlpPolicy", env, seed=1, exploration_std=0.5, policy_kwargs=SMALL_NET)
+    model.learn(5000)
+    after, _ = evaluate_policy(model, Monitor(MoveToTarget()), n_eval_episodes=50, deterministic=True)
+    assert after > -1.2, f"{algo.__name__} return {after:.2f}"
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_truncation_bootstraps(algo):
+    """
+    Reward 1 every step, episodes only ever truncated after 5 steps, one state: with bootstrapping
+    at the time limit V(s0) -> 1 / (1 - gamma) = 10. Treating the limit as terminal would give
+    about 4 (the mean of the 5-step-truncated discounted returns).
+    """
+    model = algo(
+        "MlpPolicy", ConstantReward(max_steps=5), gamma=0.9, critic_learning_rate=1e-2, seed=0, policy_kwargs=SMALL_NET
+    )
+    model.learn(3000)
+    value = model.policy.predict_values(th.zeros(1, 1)).item()
+    assert abs(value - 10.0) < 0.5, f"{algo.__name__}: V(s0) = {value:.3f}"
+    assert np.all(model.exploration_stds < 1.0)

@@ -1,0 +1,116 @@
+"""Each algorithm runs in the set-ups SB3 users have: 1 and 2 envs, VecNormalize, float32 and float64."""
+
+import numpy as np
+import pytest
+from conftest import ALGOS, SMALL_NET, MoveToTarget
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+from sb3_tocla import FAC, TOCLA
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+@pytest.mark.parametrize("n_envs", [1, 2])
+def test_run_mountain_car(algo, n_envs):
+    env = make_vec_env("MountainCarContinuous-v0", n_envs=n_envs, seed=0)
+    model = algo("MlpPolicy", env, seed=0, policy_kwargs=SMALL_NET)
+    model.learn(300)
+    assert model.num_timesteps >= 300
+    assert model.exploration_stds.shape == (n_envs,)
+    assert model._n_updates > 0
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_dtypes(algo, dtype):
+    model = algo("MlpPolicy", MoveToTarget(dtype=dtype), seed=0, policy_kwargs=SMALL_NET)
+    model.learn(50)
+    action, _ = model.predict(np.array([0.3], dtype=dtype), deterministic=True)
+    assert action.shape == (1,)
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_vec_normalize(algo):
+    env = VecNormalize(DummyVecEnv([MoveToTarget, MoveToTarget]), gamma=0.99)
+    model = algo("MlpPolicy", env, normalize_observations=False, seed=0, policy_kwargs=SMALL_NET)
+    model.learn(100)
+    assert model._last_original_obs is not None
+    assert env.obs_rms.count > 100
+
+
+@pytest.mark.parametrize("algo", [FAC, TOCLA])
+def test_forward_td_windows_per_env(algo):
+    """Each env has its own window: after 5 steps of 2 envs with K = 8, each holds 5 pending states."""
+    env = make_vec_env(MoveToTarget, n_envs=2, env_kwargs=dict(max_steps=50), seed=0)
+    model = algo("MlpPolicy", env, td_lambda=0.5306405172, seed=0, policy_kwargs=SMALL_NET)
+    assert model.return_horizon == 8
+    model.learn(10)
+    assert [len(w) for w in model._return_estimators] == [5, 5]
+    assert [len(p) for p in model._pending] == [5, 5]
+    assert model._n_updates == 0
+    model.learn(20, reset_num_timesteps=False)
+    # from the 8th step on every step updates one state per env, as one batch of 2
+    assert [len(w) for w in model._return_estimators] == [7, 7]
+    assert model._n_updates == 15 - 7
+
+
+def test_episode_end_flushes_the_window():
+    model = TOCLA("MlpPolicy", MoveToTarget(max_steps=5), td_lambda=0.9, seed=0, policy_kwargs=SMALL_NET)
+    assert model.return_horizon == 40
+    model.learn(5)
+    # the 5-step episode is shorter than K: all 5 states are updated, one optimiser step each, at its end
+    assert model._n_updates == 5 and len(model._return_estimators[0]) == 0
+    assert model._episode_num == 1
+
+
+@pytest.mark.parametrize("algo", [FAC, TOCLA])
+def test_explicit_return_horizon(algo):
+    model = algo("MlpPolicy", MoveToTarget(), td_lambda=0.9, return_horizon=3, seed=0, policy_kwargs=SMALL_NET)
+    assert model.return_horizon == 3
+    assert algo("MlpPolicy", MoveToTarget(), td_lambda=0.0).return_horizon == 1
+    assert algo("MlpPolicy", MoveToTarget(), td_lambda=0.9, max_return_horizon=10).return_horizon == 10
+
+
+@pytest.mark.parametrize("algo", [ALGOS[1], TOCLA])
+def test_variance_scaled(algo):
+    model = algo("MlpPolicy", MoveToTarget(), variance_scaled=True, seed=0, policy_kwargs=SMALL_NET)
+    model.learn(200)
+    assert model._delta_variance != 1.0
+    # CACLA+Var repeats steps: there can be more actor steps than critic steps, never fewer positives
+    assert model._n_actor_updates > 0
+
+
+def test_exploration_schedule():
+    env = make_vec_env(MoveToTarget, n_envs=2, seed=0)
+    model = TOCLA("MlpPolicy", env, exploration_std=0.8, exploration_decay=0.5, exploration_std_min=0.3, seed=0)
+    model.learn(20)  # 10 steps per env: one finished episode each
+    np.testing.assert_allclose(model.exploration_stds, [0.4, 0.4])
+    model.learn(20, reset_num_timesteps=False)
+    np.testing.assert_allclose(model.exploration_stds, [0.3, 0.3])
+    assert model.policy.exploration_std == pytest.approx(0.3)
+
+
+def test_predict_deterministic_is_actor_mean():
+    import torch as th
+
+    model = TOCLA("MlpPolicy", "MountainCarContinuous-v0", seed=0)
+    model.learn(100)
+    obs = np.array([[-0.5, 0.01], [0.3, -0.04]], dtype=np.float32)
+    action, _ = model.predict(obs, deterministic=True)
+    with th.no_grad():
+        mean = model.policy.actor_mean(model.policy.scale_observation(th.as_tensor(obs))).numpy()
+    np.testing.assert_allclose(action, mean, rtol=1e-6)
+    stochastic = np.array([model.predict(obs[0])[0] for _ in range(200)])
+    assert stochastic.std() > 0.1
+    assert np.all(np.abs(stochastic) <= 1.0)
+
+
+def test_observation_scaling():
+    import torch as th
+
+    model = TOCLA("MlpPolicy", "MountainCarContinuous-v0", seed=0)
+    low, high = model.observation_space.low, model.observation_space.high
+    scaled = model.policy.scale_observation(th.as_tensor(np.stack([low, high, (low + high) / 2])))
+    np.testing.assert_allclose(scaled.numpy(), [[-1, -1], [1, 1], [0, 0]], atol=1e-6)
+    raw = TOCLA("MlpPolicy", "MountainCarContinuous-v0", normalize_observations=False)
+    np.testing.assert_allclose(raw.policy.scale_observation(th.as_tensor(low[None])).numpy(), low[None])
