@@ -42,3 +42,42 @@ def test_truncation_bootstraps(algo):
     value = model.policy.predict_values(th.zeros(1, 1)).item()
     assert abs(value - 10.0) < 0.5, f"{algo.__name__}: V(s0) = {value:.3f}"
     assert np.all(model.exploration_stds < 1.0)
+
+
+class JumpAtTimeLimit(ConstantReward):
+    """Observations -1 after a reset and +1 at the last step: the bootstrap must use the +1."""
+
+    def reset(self, *, seed=None, options=None):
+        obs, info = super().reset(seed=seed)
+        return obs - 1.0, info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = super().step(action)
+        return obs + (1.0 if truncated else -0.5), reward, terminated, truncated, info
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_bootstrap_uses_terminal_observation(algo, monkeypatch):
+    model = algo("MlpPolicy", JumpAtTimeLimit(max_steps=4), critic_learning_rate=1e-12, actor_learning_rate=1e-12, seed=0)
+    seen = []
+    make = model._make_return_estimator
+
+    def recording():
+        estimator = make()
+        step = estimator.step
+
+        def record(reward, next_value, terminated, truncated):
+            seen.append((next_value, terminated, truncated))
+            return step(reward, next_value, terminated, truncated)
+
+        estimator.step = record
+        return estimator
+
+    monkeypatch.setattr(model, "_make_return_estimator", recording)
+    model.learn(8)
+    v_terminal, v_reset = (model.policy.predict_values(th.tensor([[x]])).item() for x in (1.0, -1.0))
+    assert abs(v_terminal - v_reset) > 1e-3
+    ends = [s for s in seen if s[2]]
+    assert len(ends) == 2 and all(not terminated for _, terminated, _ in ends)
+    for next_value, _, _ in ends:
+        assert next_value == pytest.approx(v_terminal, abs=1e-6)

@@ -1,0 +1,69 @@
+"""Learning steps per second of each algorithm next to SB3's A2C(n_steps=1), in one process.
+
+Same 400-300 networks, one torch thread, MountainCarContinuous-v0, through the public ``learn()``.
+The machines are noisy: every model is timed in several interleaved rounds and the table gives the
+median steps/s and the median of the per-round ratios to A2C.
+
+    python benchmarks/steps_per_second.py --steps 2000 --rounds 3 --output steps_per_second.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+
+import numpy as np
+import torch
+
+torch.set_num_threads(1)
+
+from stable_baselines3 import A2C  # noqa: E402
+
+from sb3_tocla import AC, CACLA, FAC, TOCLA  # noqa: E402
+
+ENV_ID = "MountainCarContinuous-v0"
+NET = [400, 300]
+
+
+def make_models() -> dict[str, object]:
+    models: dict[str, object] = {
+        "A2C(n_steps=1)": A2C("MlpPolicy", ENV_ID, n_steps=1, seed=0, policy_kwargs=dict(net_arch=dict(pi=NET, vf=NET)))
+    }
+    for algo in (AC, CACLA, FAC, TOCLA):
+        models[algo.__name__] = algo("MlpPolicy", ENV_ID, seed=0)
+    return models
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--steps", type=int, default=2000, help="steps per timed learn() call")
+    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--output", default=None, help="JSON file for the figures")
+    args = parser.parse_args()
+
+    models = make_models()
+    for model in models.values():  # warm-up: first episode, allocator, Adam state
+        model.learn(200)
+    rates: dict[str, list[float]] = {name: [] for name in models}
+    for _ in range(args.rounds):
+        for name, model in models.items():
+            start = time.perf_counter()
+            model.learn(args.steps, reset_num_timesteps=False)
+            rates[name].append(args.steps / (time.perf_counter() - start))
+    baseline = np.array(rates["A2C(n_steps=1)"])
+    rows = []
+    print(f"{'algorithm':16s} {'steps/s':>9s} {'x A2C':>7s}")
+    for name, values in rates.items():
+        ratio = float(np.median(np.array(values) / baseline))
+        rows.append(dict(algorithm=name, steps_per_second=float(np.median(values)), ratio_to_a2c=ratio, rounds=values))
+        print(f"{name:16s} {np.median(values):9.0f} {ratio:7.2f}")
+    if args.output:
+        info = dict(machine=platform.machine(), python=platform.python_version(), torch=torch.__version__)
+        with open(args.output, "w") as f:
+            json.dump(dict(info=info, steps=args.steps, rounds=args.rounds, results=rows), f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
