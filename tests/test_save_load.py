@@ -85,3 +85,13 @@ def test_set_env_and_load_with_other_n_envs(tmp_path):
     loaded = ALGOS[0].load(tmp_path / "m.zip", env=fresh_env(3))
     loaded.learn(30)
     assert loaded.exploration_stds.shape == (3,)
+
+
+def test_optimizer_kwargs_update_the_defaults():
+    model = ALGOS[3]("MlpPolicy", MoveToTarget(), policy_kwargs=dict(optimizer_kwargs=dict(weight_decay=1e-4)))
+    defaults = model.policy.critic_optimizer.defaults
+    assert defaults["eps"] == 0.01 and defaults["fused"] and defaults["weight_decay"] == 1e-4
+    plain = ALGOS[3]("MlpPolicy", MoveToTarget(), policy_kwargs=dict(optimizer_kwargs=dict(eps=1e-8, fused=False)))
+    assert plain.policy.actor_optimizer.defaults["eps"] == 1e-8
+    sgd = ALGOS[3]("MlpPolicy", MoveToTarget(), policy_kwargs=dict(optimizer_class=th.optim.SGD))
+    assert isinstance(sgd.policy.actor_optimizer, th.optim.SGD)

@@ -1,4 +1,4 @@
-"""CACLA: Continuous Actor Critic Learning Automaton (TD(0) critic, CACLA actor)."""
+"""CACLA: Continuous Actor-Critic Learning Automation (TD(0) critic, CACLA actor)."""
 
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ from sb3_tocla.common.policies import OnlineActorCriticPolicy
 
 class CACLA(OnlineActorCritic):
     """
-    CACLA, the Continuous Actor Critic Learning Automaton (van Hasselt and Wiering, 2007).
+    CACLA, the Continuous Actor-Critic Learning Automation (van Hasselt and Wiering, 2007).
 
     Same TD(0) critic as :class:`~sb3_tocla.AC`; the actor moves toward the action taken only when
     it turned out better than expected: if delta_t > 0, one step on 0.5 ||mu(S_t) - A_t||^2 (the size

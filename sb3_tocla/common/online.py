@@ -105,8 +105,12 @@ def resolve_return_horizon(
 
 class OnlineActorCritic(BaseAlgorithm):
     """
-    Base class of the online actor-critic algorithms: one critic step and at most one actor step
-    per env and per environment step, with no rollout or replay buffer.
+    Base class of the online actor-critic algorithms, with no rollout or replay buffer.
+
+    Each environment step updates the critic on every state whose target became ready and the actor
+    by the algorithm's rule: one state per env for TD(0), and for Forward TD(lambda) none during the
+    first K - 1 steps of an episode, then one, and at an episode end every state still waiting, one
+    optimiser step after the other. The states of several envs are updated together, as the mean.
 
     :param policy: the policy model to use (``"MlpPolicy"`` or a policy class)
     :param env: the environment to learn from (if registered in Gym, can be str)

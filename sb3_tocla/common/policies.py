@@ -44,8 +44,8 @@ class OnlineActorCriticPolicy(BasePolicy):
     :param activation_fn: activation function between hidden layers
     :param normalize_observations: scale each observation dimension with finite bounds to [-1, 1]
     :param optimizer_class: optimiser class, one instance per network
-    :param optimizer_kwargs: keyword arguments of the optimiser, without the learning rate
-        (default for Adam: ``eps=0.01, fused=True``)
+    :param optimizer_kwargs: keyword arguments of the optimiser, without the learning rate; for Adam
+        and AdamW they update the defaults ``eps=0.01, fused=True``
     :param exploration_std: standard deviation used by ``predict(deterministic=False)``
     """
 
@@ -64,11 +64,9 @@ class OnlineActorCriticPolicy(BasePolicy):
     ) -> None:
         if not isinstance(observation_space, spaces.Box) or len(observation_space.shape) != 1:
             raise ValueError(f"observation_space must be a one-dimensional Box, got {observation_space}")
-        if optimizer_kwargs is None:
-            optimizer_kwargs = {}
-            if optimizer_class in (th.optim.Adam, th.optim.AdamW):
-                # the fused kernel: same update as the default one, in one pass over the parameters
-                optimizer_kwargs = {"eps": DEFAULT_ADAM_EPS, "fused": True}
+        if optimizer_class in (th.optim.Adam, th.optim.AdamW):
+            # the fused kernel: the same update as the default one, in one pass over the parameters
+            optimizer_kwargs = {"eps": DEFAULT_ADAM_EPS, "fused": True, **(optimizer_kwargs or {})}
         super().__init__(
             observation_space,
             action_space,

@@ -1,4 +1,4 @@
-"""TOCLA: True Online Continuous Learning Automaton (Forward TD(lambda) critic, CACLA actor)."""
+"""TOCLA: True Online Continuous Learning Automation (Forward TD(lambda) critic, CACLA actor)."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from sb3_tocla.tocla.policies import MlpPolicy
 
 class TOCLA(CACLA):
     """
-    TOCLA, the True Online Continuous Learning Automaton (the TOCLA paper, SSCI 2020).
+    TOCLA, the True Online Continuous Learning Automation (the TOCLA paper, SSCI 2020).
 
     The critic learns by Forward TD(lambda), as in :class:`~sb3_tocla.FAC`: each state S_p is updated
     K steps late (or at the end of its episode) toward its K-bounded lambda-return U. At that moment
