@@ -114,3 +114,27 @@ def test_observation_scaling():
     np.testing.assert_allclose(scaled.numpy(), [[-1, -1], [1, 1], [0, 0]], atol=1e-6)
     raw = TOCLA("MlpPolicy", "MountainCarContinuous-v0", normalize_observations=False)
     np.testing.assert_allclose(raw.policy.scale_observation(th.as_tensor(low[None])).numpy(), low[None])
+
+
+def flushing():
+    import torch as th
+
+    return th.tensor([1e-39]).mul(1.0).item() == 0.0
+
+
+@pytest.mark.parametrize("before", [False, True])
+def test_learn_restores_the_denormal_mode(before):
+    import torch as th
+
+    from sb3_tocla.common.online import flush_denormals
+
+    th.set_flush_denormal(before)
+    try:
+        with flush_denormals():
+            assert flushing()
+        assert flushing() == before
+        model = TOCLA("MlpPolicy", MoveToTarget(), seed=0, policy_kwargs=SMALL_NET)
+        model.learn(20)
+        assert flushing() == before
+    finally:
+        th.set_flush_denormal(False)
