@@ -59,10 +59,16 @@ def main() -> None:
                     block_means=blocks.mean(axis=0).round(1).tolist(),
                     per_seed=blocks.round(1).tolist(),
                     final_10=float(curves[:, -10:].mean()),
+                    # a run "reaches the goal" in an episode with return > 0 (failing ones score about -50)
+                    first_goal=[int(np.argmax(c > 0)) + 1 if (c > 0).any() else None for c in curves],
+                    solved_fraction=float(np.mean(curves[:, -10:].mean(axis=1) > 80)),
                 )
             )
             row = rows[-1]
-            print(f"{algo:6s} eps={eps:<6g} mean return per 10 episodes: {row['block_means']}  per seed: {row['per_seed']}")
+            print(
+                f"{algo:6s} eps={eps:<6g} mean return per 10 episodes {row['block_means']}, last 10 > 80 in "
+                f"{row['solved_fraction']:.0%} of runs, first goal episode per seed {row['first_goal']}"
+            )
     with open(args.output, "w") as f:
         json.dump(rows, f, indent=1)
 
