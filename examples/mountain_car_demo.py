@@ -41,7 +41,7 @@ def learning_run(algo: str, seed: int, episodes: int) -> tuple[list[float], floa
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--episodes", type=int, default=30, help="episodes per learning run (paper: 150)")
-    parser.add_argument("--seeds", type=int, default=1, help="learning runs per algorithm (paper: 20)")
+    parser.add_argument("--seeds", type=int, default=2, help="learning runs per algorithm (paper: 20)")
     parser.add_argument("--algos", nargs="+", default=list(ALGOS), choices=ALGOS)
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--output", type=Path, default=Path("demo_output"))
