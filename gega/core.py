@@ -1,0 +1,310 @@
+"""The GEGA core: a steady-state genetic algorithm as an ask/tell state machine.
+
+No processes, files or clocks here: :meth:`GEGA.ask` hands out the genomes to evaluate and
+:meth:`GEGA.tell` takes their fitness. A driver (:func:`gega.run`) owns the executor, the checkpoint
+and the progress bar. Given its seed and the fitness values it is told, the core's trajectory is
+fully determined, which is what makes a run resumable by replaying its finished evaluations.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from gega.genes import Gene
+
+__all__ = ["GEGA", "Candidate"]
+
+
+@dataclass
+class Candidate:
+    """
+    A genome the GA made: an initial member or a child.
+
+    :param index: its number, in the order the GA made it (0 to P - 1: the initial population)
+    :param generation: 0 for the initial population, g for the child of generation g
+    :param values: the gene values, in the order of the genes
+    :param parents: the population slots of its two parents (children only)
+    :param reused_from: the index of the past candidate whose fitness it reuses (memory), or None
+    :param fitness: its fitness once known
+    """
+
+    index: int
+    generation: int
+    values: np.ndarray
+    parents: tuple[int, int] | None = None
+    reused_from: int | None = None
+    fitness: float | None = None
+
+    @property
+    def evaluated(self) -> bool:
+        """Whether the fitness function ran for it (False for a genome the memory skipped)."""
+        return self.reused_from is None
+
+
+@dataclass
+class _Round:
+    children: list[Candidate] = field(default_factory=list)
+
+
+class GEGA:
+    """
+    GEGA, the steady-state genetic algorithm of the TOCLA paper (section IV-D, Algorithm 1).
+
+    The initial population of ``population_size`` genomes is evaluated; then every generation two
+    parents are chosen by tournaments, a child is bred by uniform crossover and mutation, evaluated
+    (unless the memory finds a past genome within tolerance) and, if it is better than the worse
+    parent, takes that parent's place. With ``batch`` > 1, that many children are bred from the same
+    population and evaluated together, then applied in order, one generation each.
+
+    :param genes: the genes, one per hyper-parameter
+    :param population_size: P, >= 2 and > ``tournament_size`` is not required, but >= it
+    :param generations: T_max, the number of children (generations) at most
+    :param minimise: minimise the fitness (True) or maximise it
+    :param tournament_size: members drawn for each tournament (the paper: 4)
+    :param threshold: T_threshold: the run may stop early once the best fitness reaches it
+        (None: never stop early)
+    :param termination_generations: T_gen: with the threshold reached, stop after this many
+        generations without an improvement of the best fitness
+    :param batch: children bred and evaluated together per round (1: the paper's loop)
+    :param seed: seed of the GA's random generator (None: a random one, recorded in ``seed``)
+    """
+
+    def __init__(
+        self,
+        genes: Sequence[Gene],
+        population_size: int = 8,
+        generations: int = 400,
+        minimise: bool = True,
+        tournament_size: int = 4,
+        threshold: float | None = None,
+        termination_generations: int = 0,
+        batch: int = 1,
+        seed: int | None = None,
+    ) -> None:
+        genes = list(genes)
+        if not genes or not all(isinstance(g, Gene) for g in genes):
+            raise ValueError("genes must be a non-empty list of gega.Gene")
+        if len({g.name for g in genes}) != len(genes):
+            raise ValueError(f"gene names must be unique, got {[g.name for g in genes]}")
+        if not isinstance(tournament_size, int) or tournament_size < 1:
+            raise ValueError(f"tournament_size must be an integer >= 1, got {tournament_size!r}")
+        if not isinstance(population_size, int) or population_size < max(2, tournament_size):
+            raise ValueError(
+                f"population_size must be an integer >= 2 and >= tournament_size ({tournament_size}), got {population_size!r}"
+            )
+        if not isinstance(generations, int) or generations < 0:
+            raise ValueError(f"generations must be an integer >= 0, got {generations!r}")
+        if not isinstance(termination_generations, int) or termination_generations < 0:
+            raise ValueError(f"termination_generations must be an integer >= 0, got {termination_generations!r}")
+        if not isinstance(batch, int) or batch < 1:
+            raise ValueError(f"batch must be an integer >= 1, got {batch!r}")
+        if threshold is not None and not math.isfinite(threshold):
+            raise ValueError(f"threshold must be a finite number or None, got {threshold!r}")
+        self.genes = genes
+        self.population_size = population_size
+        self.generations = generations
+        self.minimise = bool(minimise)
+        self.tournament_size = tournament_size
+        self.threshold = threshold
+        self.termination_generations = termination_generations
+        self.batch = batch
+        self.seed = int(np.random.SeedSequence().entropy % 2**63) if seed is None else int(seed)
+        self._rng = np.random.default_rng(self.seed)
+
+        self.candidates: list[Candidate] = []
+        self.population: list[Candidate] = []  # one Candidate per slot
+        self.generation = 0  # generations applied so far
+        self.stats: list[dict[str, float]] = []  # per generation: best, mean, std of the population
+        self.stop_reason: str | None = None
+        self._round: _Round | None = None
+        self._since_improvement = 0
+
+    # ---- settings ----------------------------------------------------------------------------------
+
+    def settings(self) -> dict[str, Any]:
+        """Everything that determines the run (for the checkpoint's compatibility check)."""
+        return dict(
+            genes=[g.to_dict() for g in self.genes],
+            population_size=self.population_size,
+            generations=self.generations,
+            minimise=self.minimise,
+            tournament_size=self.tournament_size,
+            threshold=self.threshold,
+            termination_generations=self.termination_generations,
+            batch=self.batch,
+            seed=self.seed,
+        )
+
+    @classmethod
+    def from_settings(cls, settings: dict[str, Any]) -> GEGA:
+        """A new GA with the settings of :meth:`settings`."""
+        settings = dict(settings)
+        genes = [Gene(**g) for g in settings.pop("genes")]
+        return cls(genes, **settings)
+
+    # ---- fitness order -----------------------------------------------------------------------------
+
+    @property
+    def worst_fitness(self) -> float:
+        """The fitness given to a genome whose evaluation failed."""
+        return math.inf if self.minimise else -math.inf
+
+    def is_better(self, a: float, b: float) -> bool:
+        """Whether fitness ``a`` is strictly better than ``b``."""
+        return a < b if self.minimise else a > b
+
+    def _best_slot(self, slots: Sequence[int]) -> int:
+        best = slots[0]
+        for slot in slots[1:]:
+            if self.is_better(self.population[slot].fitness, self.population[best].fitness):  # type: ignore[arg-type]
+                best = slot
+        return best
+
+    @property
+    def best(self) -> Candidate:
+        """The best member of the current population."""
+        return self.population[self._best_slot(range(self.population_size))]  # type: ignore[arg-type]
+
+    def genome(self, candidate: Candidate) -> dict[str, float]:
+        """The genome as the fitness sees it: gene name -> value."""
+        return {g.name: float(v) for g, v in zip(self.genes, candidate.values, strict=True)}
+
+    # ---- ask / tell --------------------------------------------------------------------------------
+
+    @property
+    def done(self) -> bool:
+        """True when the run has stopped (all generations, or the termination rule)."""
+        return self.stop_reason is not None
+
+    def ask(self) -> list[Candidate]:
+        """
+        The candidates to evaluate now: the initial population first, then a round of ``batch``
+        children. Children the memory skips are not returned (their fitness is already known).
+        Returns [] while candidates handed out earlier wait for their fitness, and when done.
+        """
+        if self.done or any(c.fitness is None for c in self.candidates):
+            return []
+        if not self.population:
+            if self.candidates:  # the initial population was told: it becomes the population
+                return []
+            for _ in range(self.population_size):
+                values = np.array([g.draw_initial(self._rng) for g in self.genes])
+                self.candidates.append(Candidate(len(self.candidates), 0, values))
+            return list(self.candidates)
+        self._round = _Round()
+        for _ in range(min(self.batch, self.generations - self.generation)):
+            self._round.children.append(self._breed())
+        to_evaluate = [c for c in self._round.children if c.evaluated]
+        self._complete_round_if_ready()
+        return to_evaluate
+
+    def tell(self, index: int, fitness: float) -> None:
+        """
+        Give the fitness of a candidate handed out by :meth:`ask`.
+
+        :param index: the candidate's ``index``
+        :param fitness: its fitness (NaN counts as the worst)
+        """
+        candidate = self.candidates[index]
+        if candidate.fitness is not None:
+            raise ValueError(f"candidate {index} already has a fitness")
+        fitness = float(fitness)
+        candidate.fitness = self.worst_fitness if math.isnan(fitness) else fitness
+        if not self.population and all(c.fitness is not None for c in self.candidates):
+            self.population = list(self.candidates)
+            self._record_generation(improved=True)
+            if self.generations == 0:
+                self.stop_reason = "generations"
+        self._complete_round_if_ready()
+
+    # ---- breeding ----------------------------------------------------------------------------------
+
+    def _tournament(self, slots: list[int]) -> int:
+        drawn = self._rng.choice(len(slots), size=min(self.tournament_size, len(slots)), replace=False)
+        return self._best_slot([slots[i] for i in drawn])
+
+    def _breed(self) -> Candidate:
+        rng = self._rng
+        first = self._tournament(list(range(self.population_size)))
+        second = self._tournament([s for s in range(self.population_size) if s != first])
+        a, b = self.population[first].values, self.population[second].values
+        while True:
+            child = np.where(rng.random(len(self.genes)) < 0.5, a, b)
+            mutate = rng.random(len(self.genes)) < np.array([g.mutation_probability for g in self.genes])
+            if not mutate.any():
+                mutate[rng.integers(len(self.genes))] = True
+            child = np.array(
+                [g.mutate(v, rng) if m else v for g, v, m in zip(self.genes, child, mutate, strict=True)], dtype=float
+            )
+            # a clipped gaussian step can land back on the parent's value: breed again
+            if not (np.array_equal(child, a) or np.array_equal(child, b)):
+                break
+        generation = self.generation + len(self._round.children) + 1 if self._round else self.generation + 1
+        candidate = Candidate(len(self.candidates), generation, child, parents=(first, second))
+        candidate.reused_from = self._remembered(child)
+        self.candidates.append(candidate)
+        return candidate
+
+    def _remembered(self, values: np.ndarray) -> int | None:
+        """The first past candidate within every gene's tolerance of ``values``, if any."""
+        tolerance = np.array([g.tolerance for g in self.genes])
+        for past in self.candidates:
+            if past.evaluated and np.all(np.abs(past.values - values) <= tolerance):
+                return past.index
+        return None
+
+    # ---- replacement and termination ---------------------------------------------------------------
+
+    def _complete_round_if_ready(self) -> None:
+        round_ = self._round
+        if round_ is None:
+            return
+        for child in round_.children:
+            if child.reused_from is not None and child.fitness is None:
+                child.fitness = self.candidates[child.reused_from].fitness
+        if any(c.fitness is None for c in round_.children):
+            return
+        self._round = None
+        for child in round_.children:
+            if self.done:
+                break
+            self._apply(child)
+
+    def _apply(self, child: Candidate) -> None:
+        assert child.parents is not None and child.fitness is not None
+        self.generation += 1
+        best_before = self.best.fitness
+        worse = child.parents[1]
+        if self.is_better(self.population[child.parents[1]].fitness, self.population[child.parents[0]].fitness):  # type: ignore[arg-type]
+            worse = child.parents[0]
+        # elitist replacement: the child takes the worse parent's slot only if it is better than it
+        if self.is_better(child.fitness, self.population[worse].fitness):  # type: ignore[arg-type]
+            self.population[worse] = child
+        self._record_generation(improved=self.is_better(self.best.fitness, best_before))  # type: ignore[arg-type]
+        if self.generation >= self.generations:
+            self.stop_reason = "generations"
+        elif (
+            self.threshold is not None
+            and not self.is_better(self.threshold, self.best.fitness)  # type: ignore[arg-type]
+            and self._since_improvement >= self.termination_generations
+        ):
+            self.stop_reason = "threshold"
+
+    def _record_generation(self, improved: bool) -> None:
+        self._since_improvement = 0 if improved else self._since_improvement + 1
+        fitness = np.array([m.fitness for m in self.population], dtype=float)
+        finite = fitness[np.isfinite(fitness)]
+        self.stats.append(
+            dict(
+                generation=self.generation,
+                best=float(self.best.fitness),  # type: ignore[arg-type]
+                mean=float(finite.mean()) if finite.size else float("nan"),
+                std=float(finite.std()) if finite.size else float("nan"),
+                failed=int(fitness.size - finite.size),
+            )
+        )
