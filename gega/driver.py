@@ -269,29 +269,45 @@ def _evaluate(
         runs.setdefault(c.index, {})[repeat] = entry
         _tell_if_complete(ga, fit, c, runs, log)
 
-    attempts = 2 if own_pool else 1
-    for attempt in range(attempts):
-        futures = {executor.submit(_timed_run, fit.run, ga.genome(c), seed): (c, r, seed) for c, r, seed in tasks}
-        lost = []
-        pending = set(futures)
-        while pending:
-            finished, pending = wait(pending, return_when="FIRST_COMPLETED")
-            for future in sorted(finished, key=lambda f: (futures[f][0].index, futures[f][1])):
-                c, repeat, seed = futures[future]
-                try:
-                    result, wall_time = future.result()
-                except BrokenProcessPool:
-                    if attempt + 1 < attempts:
-                        lost.append((c, repeat, seed))
-                    else:
-                        record(c, repeat, seed, None, "the worker process died", None)
-                except Exception as error:
-                    record(c, repeat, seed, None, "".join(traceback.format_exception_only(error)).strip(), None)
-                else:
-                    record(c, repeat, seed, result, None, wall_time)
-        if not lost:
-            break
+    def submit(c: Candidate, seed: int) -> Future:
+        try:
+            return executor.submit(_timed_run, fit.run, ga.genome(c), seed)
+        except BrokenProcessPool as error:
+            future: Future = Future()
+            future.set_exception(error)
+            return future
+
+    def collect(future: Future, c: Candidate, repeat: int, seed: int, retry_lost: bool) -> bool:
+        """Record a finished task; False if its worker died (then it is recorded only if not ``retry_lost``)."""
+        try:
+            result, wall_time = future.result()
+        except BrokenProcessPool:
+            if not retry_lost:
+                record(c, repeat, seed, None, "the worker process died", None)
+            return False
+        except Exception as error:  # recorded; the genome gets the worst fitness
+            record(c, repeat, seed, None, "".join(traceback.format_exception_only(error)).strip(), None)
+        else:
+            record(c, repeat, seed, result, None, wall_time)
+        return True
+
+    futures = {submit(c, seed): (c, r, seed) for c, r, seed in tasks}
+    lost = []
+    pending = set(futures)
+    while pending:
+        finished, pending = wait(pending, return_when="FIRST_COMPLETED")
+        for future in sorted(finished, key=lambda f: (futures[f][0].index, futures[f][1])):
+            if not collect(future, *futures[future], retry_lost=own_pool):
+                lost.append(futures[future])
+    # A dead worker breaks the whole pool, and every task it held fails with it: retry those one
+    # at a time in a new pool, so that only the task that kills its worker is recorded as failed.
+    broken = bool(lost)
+    for c, repeat, seed in lost:
+        if broken:
+            executor.shutdown(cancel_futures=True)
+            executor = _make_pool(workers)
+        broken = not collect(submit(c, seed), c, repeat, seed, retry_lost=False)
+    if broken:
         executor.shutdown(cancel_futures=True)
         executor = _make_pool(workers)
-        tasks = lost
     return executor
