@@ -209,9 +209,9 @@ def run(
                     to_run.append(c)
             if to_run:
                 executor = _evaluate(ga, fit, to_run, executor, own_pool, workers, runs, log)
-            if bar is not None:
-                bar.n = ga.generation
-                bar.set_postfix(best=f"{ga.best.fitness:.6g}")
+            if bar is not None and ga.population:
+                bar.set_postfix(best=f"{ga.best.fitness:.6g}", refresh=False)
+                bar.update(ga.generation - bar.n)
     finally:
         if bar is not None:
             bar.close()

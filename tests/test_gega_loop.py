@@ -130,3 +130,11 @@ def test_dying_worker_does_not_lose_the_run(tmp_path):
     assert died and all(e["genome"]["x0"] > 0.8 and "died" in e["errors"][0] for e in died)
     assert all(e["fitness"] < np.inf for e in result.evaluations if e["genome"]["x0"] <= 0.8)
     assert len(result.evaluations) == 12 and result.stop_reason == "generations"
+
+
+def test_progress_bar_only_when_verbose(capsys):
+    gega.run(GEGA(box_genes(2, -2, 2), population_size=4, generations=10, seed=0), rosenbrock, verbose=1)
+    shown = capsys.readouterr().err
+    assert "GEGA generations" in shown and "10/10" in shown and "best=" in shown
+    gega.run(GEGA(box_genes(2, -2, 2), population_size=4, generations=10, seed=0), rosenbrock, verbose=0)
+    assert capsys.readouterr().err == ""
