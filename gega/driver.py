@@ -31,7 +31,7 @@ class Result:
     :param best_fitness: its fitness
     :param evaluations: one dict per candidate, in the order the GA made them: ``index``,
         ``generation``, ``genome``, ``fitness``, ``reused_from`` (memory), ``parents``, ``seeds``,
-        ``wall_time`` (seconds, summed over its runs), ``errors``
+        ``wall_time`` (seconds, summed over its runs), ``errors``, ``results`` (of each run)
     :param generations: per generation (0: the initial population) the population's ``best``,
         ``mean`` and ``std`` fitness (failed evaluations left out of mean and std, counted in ``failed``)
     :param population: the final population, ``genome`` and ``fitness`` per member
@@ -57,18 +57,22 @@ class Result:
         Path(path).write_text(json.dumps(asdict(self), indent=1))
 
 
-def _runs_by_candidate(records: list[dict[str, Any]]) -> tuple[dict[int, dict[int, dict]], dict[int, float]]:
-    runs: dict[int, dict[int, dict]] = {}
-    fitness: dict[int, float] = {}
+Runs = dict[int, dict[int, dict]]  # candidate -> repeat -> its "run" record
+Combined = dict[int, dict]  # candidate -> its "fitness" record
+
+
+def _records_by_candidate(records: list[dict[str, Any]]) -> tuple[Runs, Combined]:
+    runs: Runs = {}
+    combined: Combined = {}
     for record in records:
         if record["type"] == "run":
             runs.setdefault(record["candidate"], {})[record["repeat"]] = record
         elif record["type"] == "fitness":
-            fitness[record["candidate"]] = record["fitness"]
-    return runs, fitness
+            combined[record["candidate"]] = record
+    return runs, combined
 
 
-def _result(ga: GEGA, runs: dict[int, dict[int, dict]]) -> Result:
+def _result(ga: GEGA, runs: Runs, combined: Combined) -> Result:
     evaluations = []
     for c in ga.candidates:
         own = runs.get(c.index, {})
@@ -82,7 +86,9 @@ def _result(ga: GEGA, runs: dict[int, dict[int, dict]]) -> Result:
                 parents=list(c.parents) if c.parents else None,
                 seeds=[own[r]["seed"] for r in sorted(own)],
                 wall_time=sum(own[r]["wall_time"] or 0.0 for r in own),
-                errors=[own[r]["error"] for r in sorted(own) if own[r]["error"]],
+                errors=[own[r]["error"] for r in sorted(own) if own[r]["error"]]
+                + ([combined[c.index]["error"]] if combined.get(c.index, {}).get("error") else []),
+                results=[own[r]["result"] for r in sorted(own)],
             )
         )
     best = ga.best if ga.population else None
@@ -107,17 +113,15 @@ def load_result(path: str | Path) -> Result:
     """
     header, records, _ = read(path)
     ga = GEGA.from_settings(header["settings"])
-    runs, fitness = _runs_by_candidate(records)
+    runs, combined = _records_by_candidate(records)
     while not ga.done:
         candidates = ga.ask()
-        if any(c.index not in fitness for c in candidates):
-            for c in candidates:
-                if c.index in fitness:
-                    ga.tell(c.index, fitness[c.index])
-            break
         for c in candidates:
-            ga.tell(c.index, fitness[c.index])
-    return _result(ga, runs)
+            if c.index in combined:
+                ga.tell(c.index, combined[c.index]["fitness"])
+        if any(c.index not in combined for c in candidates):
+            break
+    return _result(ga, runs, combined)
 
 
 def _worker_init() -> None:
@@ -165,6 +169,7 @@ def run(
     checkpoint: str | Path | None = None,
     resume: bool = False,
     verbose: int = 1,
+    metadata: dict[str, Any] | None = None,
 ) -> Result:
     """
     Run the GA to its end.
@@ -182,6 +187,8 @@ def run(
     :param checkpoint: the checkpoint file (None: no checkpoint)
     :param resume: continue the run recorded in ``checkpoint`` without re-running what finished
     :param verbose: 0 silent, 1 a progress bar over generations with the current best
+    :param metadata: what else defines the study (e.g. the fitness's env and budget), JSON-serialisable:
+        written to the checkpoint's header, and on resume checked like the GA's settings
     :return: the result
     """
     if ga.candidates:
@@ -191,8 +198,9 @@ def run(
     if resume and checkpoint is None:
         raise ValueError("resume=True needs a checkpoint path")
     fit = as_fitness(fitness)
-    log = Checkpoint(checkpoint, dict(settings=ga.settings(), repeats=fit.repeats), resume) if checkpoint else None
-    runs, known_fitness = _runs_by_candidate(log.records if log else [])
+    header = dict(settings=ga.settings(), repeats=fit.repeats, metadata=metadata)
+    log = Checkpoint(checkpoint, header, resume) if checkpoint else None
+    runs, combined = _records_by_candidate(log.records if log else [])
 
     own_pool = executor is None and workers > 1
     if executor is None:
@@ -203,12 +211,12 @@ def run(
             candidates = ga.ask()
             to_run = []
             for c in candidates:
-                if c.index in known_fitness:
-                    ga.tell(c.index, known_fitness[c.index])
+                if c.index in combined:
+                    ga.tell(c.index, combined[c.index]["fitness"])
                 else:
                     to_run.append(c)
             if to_run:
-                executor = _evaluate(ga, fit, to_run, executor, own_pool, workers, runs, log)
+                executor = _evaluate(ga, fit, to_run, executor, own_pool, workers, runs, combined, log)
             if bar is not None and ga.population:
                 bar.set_postfix(best=f"{ga.best.fitness:.6g}", refresh=False)
                 bar.update(ga.generation - bar.n)
@@ -219,7 +227,7 @@ def run(
             executor.shutdown(cancel_futures=True)
         if log:
             log.close()
-    return _result(ga, runs)
+    return _result(ga, runs, combined)
 
 
 def _make_pool(workers: int) -> ProcessPoolExecutor:
@@ -227,20 +235,22 @@ def _make_pool(workers: int) -> ProcessPoolExecutor:
 
 
 def _tell_if_complete(
-    ga: GEGA, fit: FitnessByApproximation, candidate: Candidate, runs: dict[int, dict[int, dict]], log: Checkpoint | None
+    ga: GEGA, fit: FitnessByApproximation, candidate: Candidate, runs: Runs, combined: Combined, log: Checkpoint | None
 ) -> None:
     """Once all runs of a candidate are recorded: combine them, record the fitness, tell the GA."""
     own = runs.get(candidate.index, {})
     if len(own) < fit.repeats:
         return
-    value = ga.worst_fitness
+    value, error = ga.worst_fitness, None
     if not any(r["error"] for r in own.values()):
         try:
             value = float(fit.combine([own[r]["result"] for r in range(fit.repeats)]))
-        except Exception:
-            value = ga.worst_fitness
+        except Exception as failure:  # a combine that fails is a failed evaluation, recorded as such
+            error = "combine: " + "".join(traceback.format_exception_only(failure)).strip()
+    record = dict(type="fitness", candidate=candidate.index, fitness=value, error=error)
     if log:
-        log.write(dict(type="fitness", candidate=candidate.index, fitness=value))
+        log.write(record)
+    combined[candidate.index] = record
     ga.tell(candidate.index, value)
 
 
@@ -251,7 +261,8 @@ def _evaluate(
     executor: Executor,
     own_pool: bool,
     workers: int,
-    runs: dict[int, dict[int, dict]],
+    runs: Runs,
+    combined: Combined,
     log: Checkpoint | None,
 ) -> Executor:
     """Run the candidates' missing runs, record each as it finishes, tell the GA; returns the executor to go on with."""
@@ -260,14 +271,14 @@ def _evaluate(
         missing = [r for r in range(fit.repeats) if r not in runs.get(c.index, {})]
         tasks += [(c, r, run_seed(ga.seed, c.index, r)) for r in missing]
         if not missing:  # every run was recorded before a kill, the fitness line was not
-            _tell_if_complete(ga, fit, c, runs, log)
+            _tell_if_complete(ga, fit, c, runs, combined, log)
 
     def record(c: Candidate, repeat: int, seed: int, result: Any, error: str | None, wall_time: float | None) -> None:
         entry = dict(type="run", candidate=c.index, repeat=repeat, seed=seed, result=result, error=error, wall_time=wall_time)
         if log:
             log.write(entry)
         runs.setdefault(c.index, {})[repeat] = entry
-        _tell_if_complete(ga, fit, c, runs, log)
+        _tell_if_complete(ga, fit, c, runs, combined, log)
 
     def submit(c: Candidate, seed: int) -> Future:
         try:

@@ -138,3 +138,28 @@ def test_progress_bar_only_when_verbose(capsys):
     assert "GEGA generations" in shown and "10/10" in shown and "best=" in shown
     gega.run(GEGA(box_genes(2, -2, 2), population_size=4, generations=10, seed=0), rosenbrock, verbose=0)
     assert capsys.readouterr().err == ""
+
+
+def test_failing_combine_is_recorded(tmp_path):
+    def explode(results):
+        raise ValueError("cannot combine")
+
+    from gega_problems import noisy_run
+
+    fitness = gega.FitnessByApproximation(noisy_run, explode, repeats=2)
+    ga = GEGA(box_genes(2, -1, 1), population_size=4, generations=2, seed=0)
+    result = gega.run(ga, fitness, checkpoint=tmp_path / "c.jsonl", verbose=0)
+    assert all(e["fitness"] == np.inf and "combine: ValueError: cannot combine" in e["errors"] for e in result.evaluations)
+    assert [len(e["results"]) for e in result.evaluations] == [2] * 6
+    assert gega.load_result(tmp_path / "c.jsonl").evaluations == result.evaluations
+
+
+def test_metadata_is_checked_on_resume(tmp_path):
+    def study(metadata, resume):
+        ga = GEGA(box_genes(2, -1, 1), population_size=4, generations=2, seed=0)
+        return gega.run(ga, rosenbrock, checkpoint=tmp_path / "m.jsonl", resume=resume, metadata=metadata, verbose=0)
+
+    first = study({"env": "A", "episodes": 3}, resume=False)
+    assert study({"env": "A", "episodes": 3}, resume=True).evaluations == first.evaluations
+    with pytest.raises(gega.CheckpointMismatchError, match="metadata"):
+        study({"env": "B", "episodes": 3}, resume=True)

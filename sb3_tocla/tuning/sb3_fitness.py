@@ -1,0 +1,152 @@
+"""A GEGA fitness that builds a Stable-Baselines3 model from a genome, trains it and scores its learning curve."""
+
+from __future__ import annotations
+
+import importlib
+import math
+from typing import Any
+
+import gymnasium as gym
+import torch as th
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import StopTrainingOnMaxEpisodes
+from stable_baselines3.common.monitor import Monitor
+
+import gega
+from sb3_tocla.tuning.fitness import area_to_best
+
+__all__ = ["ALGORITHMS", "SB3Fitness"]
+
+#: the algorithms known by name, and the module each is imported from when a run needs it
+ALGORITHMS: dict[str, str] = {
+    "AC": "sb3_tocla",
+    "CACLA": "sb3_tocla",
+    "FAC": "sb3_tocla",
+    "TOCLA": "sb3_tocla",
+    "PPO": "stable_baselines3",
+    "A2C": "stable_baselines3",
+    "SAC": "stable_baselines3",
+    "TD3": "stable_baselines3",
+    "DDPG": "stable_baselines3",
+}
+
+# set by run() itself: neither the fixed arguments nor the genome may give them
+_RESERVED = ("policy", "env", "seed", "verbose")
+
+# the bound on learn()'s steps when the env has no time limit: the episode count stops training
+_NO_TIME_LIMIT_STEPS = 10**9
+
+
+def _algorithm_name(algo: str) -> str:
+    name = algo.upper()
+    if name not in ALGORITHMS:
+        raise ValueError(f"algo must be an SB3 algorithm class or one of {sorted(ALGORITHMS)}, got {algo!r}")
+    return name
+
+
+class SB3Fitness:
+    """
+    The fitness of a hyper-parameter genome as the paper computes it (Equ. 16, "fitness by
+    approximation"): ``repeats`` learning runs of ``episodes`` episodes each, every run a fresh model
+    and env with its own seed, scored by :func:`~sb3_tocla.tuning.area_to_best` of their returns.
+
+    The genome's values are constructor arguments of the algorithm (e.g. ``actor_learning_rate``).
+    The object holds only names, numbers and dicts, so it pickles to the worker processes of
+    :func:`gega.run`; its bound methods :meth:`run` and :meth:`combine` are the ``run`` and
+    ``combine`` of :meth:`as_fitness`.
+
+    :param algo: an SB3 algorithm class (``sb3_tocla.TOCLA``, ``stable_baselines3.PPO``, ...) or the
+        name of one: ``"AC"``, ``"CACLA"``, ``"FAC"``, ``"TOCLA"``, ``"PPO"``, ``"A2C"``, ``"SAC"``,
+        ``"TD3"``, ``"DDPG"`` (imported when a run needs it)
+    :param env_id: the gymnasium id of the environment, made anew for every run
+    :param fixed_kwargs: constructor arguments shared by every genome (e.g. ``policy_kwargs``);
+        ``device`` defaults to ``"cpu"``, since parallel runs of small networks are faster there
+    :param episodes: E, the episodes of each learning run, >= 1
+    :param repeats: n, the learning runs per genome, >= 1
+    :param best: B, the best possible return of an episode
+    :param env_kwargs: keyword arguments of ``gymnasium.make``
+    """
+
+    def __init__(
+        self,
+        algo: type[BaseAlgorithm] | str,
+        env_id: str,
+        fixed_kwargs: dict[str, Any] | None = None,
+        episodes: int = 150,
+        repeats: int = 2,
+        best: float = 100.0,
+        env_kwargs: dict[str, Any] | None = None,
+    ) -> None:
+        if isinstance(algo, str):
+            algo = _algorithm_name(algo)
+        elif not (isinstance(algo, type) and issubclass(algo, BaseAlgorithm)):
+            raise ValueError(f"algo must be an SB3 algorithm class or one of {sorted(ALGORITHMS)}, got {algo!r}")
+        if not isinstance(env_id, str) or not env_id:
+            raise ValueError(f"env_id must be a gymnasium environment id, got {env_id!r}")
+        fixed_kwargs = dict(fixed_kwargs or {})
+        reserved = sorted(set(fixed_kwargs) & set(_RESERVED))
+        if reserved:
+            raise ValueError(f"fixed_kwargs must not set {reserved}: SB3Fitness.run sets them itself")
+        if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+            raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
+        if isinstance(repeats, bool) or not isinstance(repeats, int) or repeats < 1:
+            raise ValueError(f"repeats must be an integer >= 1, got {repeats!r}")
+        if not isinstance(best, (int, float)) or not math.isfinite(best):
+            raise ValueError(f"best must be a finite number, got {best!r}")
+        self.algo = algo
+        self.env_id = env_id
+        self.fixed_kwargs = fixed_kwargs
+        self.episodes = episodes
+        self.repeats = repeats
+        self.best = float(best)
+        self.env_kwargs = dict(env_kwargs or {})
+
+    @property
+    def algorithm_class(self) -> type[BaseAlgorithm]:
+        """The algorithm class, imported on first use when ``algo`` was given by name."""
+        if isinstance(self.algo, str):
+            return getattr(importlib.import_module(ALGORITHMS[self.algo]), self.algo)
+        return self.algo
+
+    def run(self, genome: dict[str, float], seed: int) -> list[float]:
+        """
+        One learning run: a fresh env and model, trained for exactly ``episodes`` episodes.
+
+        :param genome: constructor arguments of the algorithm, gene name -> value
+        :param seed: the seed of the model and the env
+        :return: the return of each episode, in order (``episodes`` floats)
+        """
+        clashes = sorted(set(genome) & (set(self.fixed_kwargs) | set(_RESERVED)))
+        if clashes:
+            raise ValueError(f"the genome sets {clashes}, which fixed_kwargs or SB3Fitness.run already set")
+        kwargs = {"device": "cpu", **self.fixed_kwargs, **genome}
+        threads = th.get_num_threads()
+        # parallel runs share the cores: one torch thread each, not one pool per run fighting the others
+        th.set_num_threads(1)
+        env = Monitor(gym.make(self.env_id, **self.env_kwargs))
+        try:
+            model = self.algorithm_class("MlpPolicy", env, seed=seed, verbose=0, **kwargs)
+            limit = env.spec.max_episode_steps if env.spec is not None else None
+            # the episode count stops training; total_timesteps only bounds it (and scales schedules)
+            total = self.episodes * limit if limit else _NO_TIME_LIMIT_STEPS
+            model.learn(total_timesteps=total, callback=StopTrainingOnMaxEpisodes(self.episodes))
+            returns = [float(r) for r in env.get_episode_rewards()]
+        finally:
+            env.close()
+            th.set_num_threads(threads)
+        if len(returns) != self.episodes:
+            raise RuntimeError(f"the learning run completed {len(returns)} episodes, not the {self.episodes} asked for")
+        return returns
+
+    def combine(self, results: list[list[float]]) -> float:
+        """
+        The fitness of a genome from its learning runs (Equ. 16).
+
+        :param results: the episode returns of each run, as :meth:`run` returns them
+        :return: :func:`~sb3_tocla.tuning.area_to_best` of the runs, to minimise
+        """
+        return area_to_best(results, self.best)
+
+    def as_fitness(self) -> gega.FitnessByApproximation:
+        """The fitness for :func:`gega.run`: ``repeats`` runs of :meth:`run`, combined by :meth:`combine`."""
+        return gega.FitnessByApproximation(self.run, self.combine, self.repeats)

@@ -1,0 +1,221 @@
+"""Tuning with GEGA: the fitness of Equ. 16, SB3Fitness's learning runs, short real studies and the CLI."""
+
+import itertools
+import json
+import math
+from dataclasses import asdict
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from conftest import MoveToTarget
+from stable_baselines3 import PPO
+
+import gega
+from sb3_tocla import TOCLA
+from sb3_tocla.tuning import SB3Fitness, area_to_best, paper_genes
+from sb3_tocla.tuning import sb3_fitness as sb3_fitness_module
+from sb3_tocla.tuning.cli import main
+
+ENV_ID = "TuningMoveToTarget-v0"
+TINY_NET = dict(net_arch=[16, 16])
+
+# in this process only: spawned workers do not import this module (the subprocess test uses Pendulum-v1)
+if ENV_ID not in gym.registry:
+    gym.register(ENV_ID, entry_point=MoveToTarget)
+
+
+# ---- Equ. 16 -------------------------------------------------------------------------------------
+
+
+def test_area_to_best_by_hand():
+    # mean curve (-1, 2, 50): |100 + 1| + |100 - 2| + |100 - 50|
+    assert area_to_best([[-2.0, 0.0, 40.0], [0.0, 4.0, 60.0]]) == pytest.approx(101 + 98 + 50)
+    assert area_to_best([[1.0, 3.0]], best=2.0) == pytest.approx(2.0)
+
+
+def test_area_to_best_against_brute_force():
+    rng = np.random.default_rng(0)
+    runs = rng.normal(0.0, 80.0, size=(3, 17)).tolist()
+    brute = 0.0
+    for e in range(17):
+        brute += abs(100.0 - sum(run[e] for run in runs) / 3)
+    assert area_to_best(runs) == pytest.approx(brute)
+    # the authors' per-run sums of |B - R| are never below Equ. 16
+    assert np.mean([sum(abs(100.0 - r) for r in run) for run in runs]) >= area_to_best(runs)
+
+
+@pytest.mark.parametrize(
+    "runs, match", [([[1.0, 2.0], [1.0]], "same number of episodes"), ([], "runs is empty"), ([[], []], "no episodes")]
+)
+def test_area_to_best_refuses(runs, match):
+    with pytest.raises(ValueError, match=match):
+        area_to_best(runs)
+
+
+# ---- learning runs -------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("algo", ["TOCLA", TOCLA])
+def test_run_trains_exactly_the_episodes(algo):
+    fitness = SB3Fitness(algo, ENV_ID, dict(policy_kwargs=TINY_NET), episodes=3, env_kwargs=dict(max_steps=7))
+    genome = dict(actor_learning_rate=1e-3, critic_learning_rate=1e-3, td_lambda=0.5)
+    returns = fitness.run(genome, seed=3)
+    assert len(returns) == 3 and all(isinstance(r, float) for r in returns)
+    assert returns == fitness.run(genome, seed=3)
+    assert returns != fitness.run(genome, seed=4)
+
+
+def test_run_restores_torch_threads():
+    import torch as th
+
+    th.set_num_threads(2)
+    SB3Fitness("AC", ENV_ID, dict(policy_kwargs=TINY_NET), episodes=1).run({}, seed=0)
+    assert th.get_num_threads() == 2
+
+
+def test_spawned_workers_reproduce_the_fitness():
+    # the fitness pickles to spawned worker processes, and a worker's run equals this process's
+    fitness = SB3Fitness("TOCLA", "Pendulum-v1", dict(policy_kwargs=TINY_NET), episodes=1, repeats=1)
+    ga = gega.GEGA(paper_genes("TOCLA"), population_size=2, generations=0, tournament_size=2, seed=0)
+    result = gega.run(ga, fitness.as_fitness(), workers=2, verbose=0)
+    first = result.evaluations[0]
+    assert first["errors"] == []
+    assert first["fitness"] == fitness.combine([fitness.run(first["genome"], first["seeds"][0])])
+
+
+# ---- short real studies --------------------------------------------------------------------------
+
+
+def _check_study(result, fitness, population, generations):
+    assert len(result.evaluations) == result.n_evaluated == population + generations
+    assert all(len(e["seeds"]) == fitness.repeats and e["errors"] == [] for e in result.evaluations)
+    assert len({s for e in result.evaluations for s in e["seeds"]}) == fitness.repeats * len(result.evaluations)
+    assert all(math.isfinite(e["fitness"]) for e in result.evaluations)
+    assert result.stop_reason == "generations"
+
+
+def test_study_on_tocla():
+    fitness = SB3Fitness(TOCLA, ENV_ID, dict(policy_kwargs=TINY_NET), episodes=2, repeats=2)
+    ga = gega.GEGA(paper_genes("TOCLA"), population_size=2, generations=1, tournament_size=2, seed=1)
+    result = gega.run(ga, fitness.as_fitness(), verbose=0)
+    _check_study(result, fitness, 2, 1)
+    assert set(result.best_genome) == {"actor_learning_rate", "critic_learning_rate", "td_lambda"}
+    # the recorded seeds reproduce the best fitness
+    best = next(e for e in result.evaluations if e["genome"] == result.best_genome)
+    assert fitness.combine([fitness.run(best["genome"], s) for s in best["seeds"]]) == result.best_fitness
+
+
+def test_study_on_sb3_ppo():
+    # 2 episodes of 40 steps: one PPO update after 64 steps
+    fixed = dict(n_steps=64, batch_size=64, policy_kwargs=dict(net_arch=[16]))
+    fitness = SB3Fitness(PPO, ENV_ID, fixed, episodes=2, repeats=2, env_kwargs=dict(max_steps=40))
+    ga = gega.GEGA(paper_genes("PPO"), population_size=2, generations=1, tournament_size=2, seed=1)
+    result = gega.run(ga, fitness.as_fitness(), verbose=0)
+    _check_study(result, fitness, 2, 1)
+    assert set(result.best_genome) == {"learning_rate"}
+
+
+# ---- the command line ----------------------------------------------------------------------------
+
+
+def _cli_args(output):
+    return [
+        "--algo", "tocla", "--env", ENV_ID, "--output", str(output), "--population", "2", "--tournament", "2",
+        "--generations", "2", "--episodes", "2", "--repeats", "1", "--verbose", "0",
+        "--fixed-kwargs", json.dumps(dict(policy_kwargs=TINY_NET)),
+    ]  # fmt: skip
+
+
+def test_cli_runs_and_resumes(tmp_path, monkeypatch, capsys):
+    output = tmp_path / "study"
+    assert main(_cli_args(output)) == 0
+    assert "best genome" in capsys.readouterr().out
+    checkpoint = (output / "checkpoint.jsonl").read_bytes()
+    result = json.loads((output / "result.json").read_text())
+    assert len(result["evaluations"]) == 4 and result["stop_reason"] == "generations"
+    assert result == json.loads(json.dumps(asdict(gega.load_result(output / "checkpoint.jsonl"))))
+
+    calls = itertools.count()
+
+    def counting_run(self, genome, seed):
+        next(calls)
+        raise AssertionError("a finished run was re-run")
+
+    monkeypatch.setattr(sb3_fitness_module.SB3Fitness, "run", counting_run)
+    assert main([*_cli_args(output), "--resume"]) == 0
+    assert next(calls) == 0
+    assert (output / "checkpoint.jsonl").read_bytes() == checkpoint
+    assert json.loads((output / "result.json").read_text()) == result
+
+
+def test_cli_refuses_to_mix_studies(tmp_path, capsys):
+    output = tmp_path / "study"
+    main(_cli_args(output))
+    with pytest.raises(SystemExit):
+        main(_cli_args(output))
+    assert "--resume" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main([*_cli_args(output), "--resume", "--episodes", "3"])
+    assert "episodes" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main([*_cli_args(output), "--resume", "--seed", "5"])
+    assert "other settings" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "extra, match",
+    [
+        (["--episodes", "0"], "episodes"),
+        (["--repeats", "0"], "repeats"),
+        (["--population", "1"], "population_size"),
+        (["--workers", "0"], "workers"),
+        (["--fixed-kwargs", "[1]"], "JSON object"),
+        (["--algo", "DQN"], "invalid choice"),
+    ],
+)
+def test_cli_bad_arguments(tmp_path, capsys, extra, match):
+    with pytest.raises(SystemExit) as exit_info:
+        main([*_cli_args(tmp_path / "study"), *extra])
+    assert exit_info.value.code == 2
+    assert match in capsys.readouterr().err
+
+
+# ---- bad input -----------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(algo="DQN"), "algo must be"),
+        (dict(algo=dict), "algo must be"),
+        (dict(episodes=0), "episodes"),
+        (dict(episodes=2.5), "episodes"),
+        (dict(repeats=0), "repeats"),
+        (dict(best=math.inf), "best"),
+        (dict(fixed_kwargs=dict(seed=1)), "seed"),
+    ],
+)
+def test_bad_fitness_arguments(kwargs, match):
+    kwargs = {"algo": "TOCLA", "env_id": ENV_ID, **kwargs}
+    with pytest.raises(ValueError, match=match):
+        SB3Fitness(**kwargs)
+
+
+def test_genome_clashing_with_fixed_kwargs():
+    fitness = SB3Fitness("TOCLA", ENV_ID, dict(td_lambda=0.5), episodes=1)
+    with pytest.raises(ValueError, match="td_lambda"):
+        fitness.run(dict(td_lambda=0.9), seed=0)
+
+
+def test_paper_genes():
+    assert [g.name for g in paper_genes("AC")] == ["actor_learning_rate", "critic_learning_rate"]
+    genes = paper_genes("FAC")
+    assert [(g.name, g.low, g.high, g.mutation, g.tolerance) for g in genes] == [
+        ("actor_learning_rate", 1e-6, 1e-1, "log", 1e-6),
+        ("critic_learning_rate", 1e-6, 1e-1, "log", 1e-6),
+        ("td_lambda", 0.0, 1.0, "linear", 1e-6),
+    ]
+    assert [g.name for g in paper_genes("SAC")] == ["learning_rate"]
+    with pytest.raises(ValueError, match="TOCLA"):
+        paper_genes("DQN")
