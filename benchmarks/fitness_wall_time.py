@@ -1,0 +1,54 @@
+"""Wall time of one GEGA fitness evaluation of TOCLA (n learning runs of E episodes), with 1 and 2 workers.
+
+Both measurements evaluate the same genome (the paper's Table III values) with the same seeds, through
+``gega.run``'s own machinery: the n runs in this process one after the other (``workers=1``), then as
+separate tasks of a 2-process pool (``workers=2``).
+
+    python benchmarks/fitness_wall_time.py --episodes 150 --repeats 2
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import gega
+from sb3_tocla.tuning import SB3Fitness
+
+
+def evaluate(fitness: SB3Fitness, workers: int) -> tuple[float, float, list]:
+    genome = {"actor_learning_rate": 2.59986294e-3, "critic_learning_rate": 1.125209337e-3, "td_lambda": 0.5306405172}
+    # a GA of population 1 would not be allowed: evaluate the runs as the driver does, one task each
+    seeds = [gega.run_seed(0, 0, r) for r in range(fitness.repeats)]
+    start = time.perf_counter()
+    if workers == 1:
+        results = [fitness.run(genome, s) for s in seeds]
+    else:
+        from gega.driver import _make_pool
+
+        with _make_pool(workers) as pool:
+            results = list(pool.map(fitness.run, [genome] * len(seeds), seeds))
+    return time.perf_counter() - start, fitness.combine(results), [len(r) for r in results]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--episodes", type=int, default=150)
+    parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--output", default=None)
+    args = parser.parse_args()
+    fitness = SB3Fitness("TOCLA", "MountainCarContinuous-v0", episodes=args.episodes, repeats=args.repeats)
+    rows = {}
+    for workers in (1, 2):
+        seconds, value, lengths = evaluate(fitness, workers)
+        rows[workers] = dict(seconds=seconds, fitness=value, episodes=lengths)
+        print(f"{workers} worker(s): {seconds:7.1f} s, fitness {value:.1f}", flush=True)
+    print(f"speed-up with 2 workers: {rows[1]['seconds'] / rows[2]['seconds']:.2f}x")
+    if args.output:
+        with open(args.output, "w") as f:
+            json.dump(dict(episodes=args.episodes, repeats=args.repeats, results=rows), f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
