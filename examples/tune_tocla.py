@@ -1,7 +1,7 @@
 """Tune TOCLA's learning rates and lambda with GEGA on MountainCarContinuous-v0 (a small study).
 
 The paper's study is population 8, 400 generations, 2 runs of 150 episodes per genome: weeks of CPU.
-This one is sized to show the pieces working in about half an hour on 2 cores; change the numbers
+This one is sized to show the pieces working in a few minutes on 2 cores; change the numbers
 for a real study, or use the command line: ``python -m sb3_tocla.tuning --help``.
 """
 
