@@ -176,9 +176,9 @@ def run(
 
     Every run of every candidate is a task for the executor; results are written to the checkpoint
     as they finish, and told to the GA once all runs of a candidate are in. A run that raises, or
-    whose worker dies, is recorded with its error and its genome gets the worst fitness (a task
-    lost with a dead worker of the driver's own pool is first retried once in a new pool, since the
-    pool loses every task it held, not only the one that killed it).
+    whose worker dies, is recorded with its error and its genome gets the worst fitness. A dead
+    worker breaks the driver's own pool and every task the pool held: those run again one at a time
+    in a new pool, so that only the task whose worker dies is recorded as failed.
 
     :param ga: the genetic algorithm (a new one: the driver replays the checkpoint into it)
     :param fitness: ``fitness(genome) -> value``, or a :class:`~gega.FitnessByApproximation`
