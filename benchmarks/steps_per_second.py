@@ -1,4 +1,4 @@
-"""Learning steps per second of each algorithm next to SB3's A2C(n_steps=1), in one process.
+"""Learning steps per second of each algorithm next to SB3's A2C(n_steps=1) and SAC(train_freq=1), in one process.
 
 Same 400-300 networks, one torch thread, MountainCarContinuous-v0, through the public ``learn()``.
 The machines are noisy: every model is timed in several interleaved rounds and the table gives the
@@ -19,7 +19,7 @@ import torch
 
 torch.set_num_threads(1)
 
-from stable_baselines3 import A2C  # noqa: E402
+from stable_baselines3 import A2C, SAC  # noqa: E402
 
 from sb3_tocla import AC, CACLA, FAC, TOCLA  # noqa: E402
 
@@ -29,7 +29,11 @@ NET = [400, 300]
 
 def make_models() -> dict[str, object]:
     models: dict[str, object] = {
-        "A2C(n_steps=1)": A2C("MlpPolicy", ENV_ID, n_steps=1, seed=0, policy_kwargs=dict(net_arch=dict(pi=NET, vf=NET)))
+        "A2C(n_steps=1)": A2C("MlpPolicy", ENV_ID, n_steps=1, seed=0, policy_kwargs=dict(net_arch=dict(pi=NET, vf=NET))),
+        # learning_starts=0: every timed step trains, as ours do
+        "SAC(train_freq=1)": SAC(
+            "MlpPolicy", ENV_ID, train_freq=1, learning_starts=0, seed=0, policy_kwargs=dict(net_arch=dict(pi=NET, qf=NET))
+        ),
     }
     for algo in (AC, CACLA, FAC, TOCLA):
         models[algo.__name__] = algo("MlpPolicy", ENV_ID, seed=0)
