@@ -95,7 +95,7 @@ class CACLA(OnlineActorCritic):
         # critic target: R_{t+1} + gamma V(S_{t+1})
         return OneStepReturn(self.gamma)
 
-    def _train_actor(self, features: th.Tensor, actions: th.Tensor, advantages: np.ndarray, stds: np.ndarray) -> None:
+    def _train_actor(self, features: np.ndarray, actions: np.ndarray, advantages: np.ndarray, stds: np.ndarray) -> None:
         # CACLA: where delta > 0, move mu(S) toward the action that did better than expected
         if not self.variance_scaled:
             self._actor_step(features, actions, cacla_weights(advantages))

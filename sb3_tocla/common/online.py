@@ -27,6 +27,7 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import FloatSchedule, safe_mean, update_learning_rate
 
+from sb3_tocla.common.fast_mlp import FastMLP
 from sb3_tocla.common.lambda_return import return_horizon as derive_return_horizon
 from sb3_tocla.common.policies import OnlineActorCriticPolicy
 
@@ -205,6 +206,9 @@ class OnlineActorCritic(BaseAlgorithm):
         self._pending: list[deque] | None = None
         self._noise_rng = np.random.default_rng(seed)
         self._n_actor_updates = 0
+        self._fast_actor: FastMLP | None = None
+        self._fast_critic: FastMLP | None = None
+        self._kept_rows: np.ndarray | None = None
         self._reset_train_stats()
 
         if _init_setup_model:
@@ -216,11 +220,11 @@ class OnlineActorCritic(BaseAlgorithm):
         """The critic target of one env: TD(0) or the K-bounded lambda-return."""
         raise NotImplementedError
 
-    def _train_actor(self, features: th.Tensor, actions: th.Tensor, advantages: np.ndarray, stds: np.ndarray) -> None:
+    def _train_actor(self, features: np.ndarray, actions: np.ndarray, advantages: np.ndarray, stds: np.ndarray) -> None:
         """
         The actor rule: update the actor from samples whose advantage is known.
 
-        :param features: scaled observations S, shape (m, obs_dim)
+        :param features: scaled observations S, float32, shape (m, obs_dim)
         :param actions: actions A taken in S, shape (m, act_dim)
         :param advantages: target - V(S), computed before the critic step, shape (m,)
         :param stds: the exploration sigma under which each A was drawn, shape (m,)
@@ -286,7 +290,16 @@ class OnlineActorCritic(BaseAlgorithm):
             self._pending = [deque() for _ in range(self.n_envs)]
         self._action_low = self.action_space.low.astype(np.float32).ravel()
         self._action_high = self.action_space.high.astype(np.float32).ravel()
+        # bound again at every learn(): a load or set_parameters replaces the optimisers' states
+        kernels = self.policy.fast_kernels()
+        self._fast_actor, self._fast_critic = (None, None) if isinstance(kernels, str) else kernels
+        if isinstance(kernels, str) and self.policy.fast_updates and self.verbose >= 1:
+            print(f"{type(self).__name__}: training with autograd, the compiled updates do not apply ({kernels})")
         return total_timesteps, callback
+
+    def _excluded_save_params(self) -> list[str]:
+        # the compiled kernels hold views of the policy's tensors: made again by learn()
+        return [*super()._excluded_save_params(), "_fast_actor", "_fast_critic"]
 
     # ---- the loop ----------------------------------------------------------------------------------
 
@@ -329,25 +342,30 @@ class OnlineActorCritic(BaseAlgorithm):
         assert self.env is not None and self.exploration_stds is not None
         assert self._return_estimators is not None and self._pending is not None
         policy = self.policy
+        n_envs = self.n_envs
+        pending = self._pending
         self._update_current_progress_remaining(self.num_timesteps, self._total_timesteps)
         update_learning_rate(policy.actor_optimizer, self.actor_lr_schedule(self._current_progress_remaining))
         update_learning_rate(policy.critic_optimizer, self.critic_lr_schedule(self._current_progress_remaining))
 
-        # A_t = clip(mu(S_t) + N(0, sigma^2), low, high)
+        # The first update of an env in this step, if any, is on its oldest waiting state (S_t when
+        # none waits). mu and V of those states come from the same forward passes as mu(S_t) and
+        # V(S_{t+1}), with the same weights, and the compiled update reuses them.
         obs = self._last_obs
         assert isinstance(obs, np.ndarray)
-        with th.no_grad():
-            mean = policy.actor_mean(policy.scale_observation(th.as_tensor(obs, device=self.device)))
-        mean_np = mean.cpu().numpy()
+        features = policy.scale_observation_numpy(obs)
+        heads = [pending[i][0][0] if pending[i] else features[i : i + 1] for i in range(n_envs)]
+
+        # A_t = clip(mu(S_t) + N(0, sigma^2), low, high)
+        mean_np = self._actor_means(np.concatenate([features, *heads]))[:n_envs]
         if not np.isfinite(mean_np).all():
-            raise DivergenceError(f"The actor diverged at step {self.num_timesteps + self.n_envs}: its output is {mean_np}.")
+            raise DivergenceError(f"The actor diverged at step {self.num_timesteps + n_envs}: its output is {mean_np}.")
         noise = self._noise_rng.standard_normal(mean_np.shape, dtype=np.float32)
         noise *= self.exploration_stds[:, None].astype(np.float32)
         actions = np.clip(mean_np + noise, self._action_low, self._action_high)
 
-        actions = actions.reshape((self.n_envs, *self.action_space.shape))
-        new_obs, rewards, dones, infos = self.env.step(actions)
-        self.num_timesteps += self.n_envs
+        new_obs, rewards, dones, infos = self.env.step(actions.reshape((n_envs, *self.action_space.shape)))
+        self.num_timesteps += n_envs
         self._update_info_buffer(infos, dones)
 
         # Bootstrap value of S_{t+1}: 0 if terminated, V(S_{t+1}) otherwise, also at a time-limit
@@ -360,39 +378,40 @@ class OnlineActorCritic(BaseAlgorithm):
                 if infos[i].get("TimeLimit.truncated", False):
                     terminated[i] = False
                     next_obs[i] = infos[i]["terminal_observation"]
-        with th.no_grad():
-            next_values = policy.value(policy.scale_observation(th.as_tensor(next_obs, device=self.device)))
-        next_values_np = next_values.cpu().numpy().astype(np.float64)
-        if not np.isfinite(next_values_np).all():
-            raise DivergenceError(f"The critic diverged at step {self.num_timesteps}: V(S') is {next_values_np}.")
+        next_values = self._values(np.concatenate([policy.scale_observation_numpy(next_obs), *heads]))[:n_envs]
+        if not np.isfinite(next_values).all():
+            raise DivergenceError(f"The critic diverged at step {self.num_timesteps}: V(S') is {next_values}.")
 
         ready: list[list[tuple[np.ndarray, np.ndarray, float]]] = []
-        for i in range(self.n_envs):
-            pending = self._pending[i]
-            pending.append((obs[i], actions[i]))
+        for i in range(n_envs):
+            env_pending = pending[i]
+            env_pending.append((features[i : i + 1], actions[i : i + 1]))
             targets = self._return_estimators[i].step(
-                float(rewards[i]), float(next_values_np[i]), bool(terminated[i]), bool(dones[i] and not terminated[i])
+                float(rewards[i]), float(next_values[i]), bool(terminated[i]), bool(dones[i] and not terminated[i])
             )
-            ready.append([(*pending.popleft(), target) for _, target in targets])
+            ready.append([(*env_pending.popleft(), target) for _, target in targets])
 
         # Updates: one critic step (and actor step) per round, each round taking at most one ready
-        # state per env, oldest first (an episode end flushes up to K states of an env).
+        # state per env, oldest first (an episode end flushes up to K states of an env). The first
+        # round's states are the heads above, rows n_envs + i of both forward passes.
         for r in range(max(map(len, ready))):
-            envs = [i for i in range(self.n_envs) if len(ready[i]) > r]
+            envs = [i for i in range(n_envs) if len(ready[i]) > r]
             samples = [ready[i][r] for i in envs]
             self._train(
-                np.stack([s[0] for s in samples]),
-                np.stack([s[1] for s in samples]),
+                np.concatenate([s[0] for s in samples]) if len(samples) > 1 else samples[0][0],
+                np.concatenate([s[1] for s in samples]) if len(samples) > 1 else samples[0][1],
                 np.array([s[2] for s in samples]),
                 self.exploration_stds[envs],
+                np.add(envs, n_envs) if r == 0 else None,
             )
 
-        for i in np.flatnonzero(dones):
-            self.exploration_stds[i] = max(self.exploration_std_min, self.exploration_stds[i] * self.exploration_decay)
-            self._episode_num += 1
-            if log_interval is not None and self._episode_num % log_interval == 0:
-                self.dump_logs()
-        policy.exploration_std = float(self.exploration_stds[0])
+        if dones.any():
+            for i in np.flatnonzero(dones):
+                self.exploration_stds[i] = max(self.exploration_std_min, self.exploration_stds[i] * self.exploration_decay)
+                self._episode_num += 1
+                if log_interval is not None and self._episode_num % log_interval == 0:
+                    self.dump_logs()
+            policy.exploration_std = float(self.exploration_stds[0])
         self._last_obs = new_obs  # type: ignore[assignment]
         self._last_episode_starts = dones
         if self._vec_normalize_env is not None:
@@ -401,61 +420,101 @@ class OnlineActorCritic(BaseAlgorithm):
         callback.update_locals(locals())
         return callback.on_step()
 
-    def _train(self, obs: np.ndarray, actions: np.ndarray, targets: np.ndarray, stds: np.ndarray) -> None:
-        """One critic step toward ``targets`` and the actor rule, on a batch of ready states."""
-        policy = self.policy
-        features = policy.scale_observation(th.as_tensor(obs, device=self.device))
-        actions_t = th.as_tensor(actions, device=self.device, dtype=th.float32).reshape(len(actions), -1)
-        targets_t = th.as_tensor(targets, device=self.device, dtype=th.float32)
+    def _actor_means(self, features: np.ndarray) -> np.ndarray:
+        """mu(S) for scaled observations, float32, shape (n, act_dim); the compiled pass is kept."""
+        if self._fast_actor is not None:
+            return self._fast_actor.forward(features, keep=True)
+        with th.no_grad():
+            return self.policy.actor_mean(th.as_tensor(features, device=self.device)).cpu().numpy()
 
-        values = policy.value(features)
-        advantages = targets - values.detach().cpu().numpy()
+    def _values(self, features: np.ndarray) -> np.ndarray:
+        """V(S) for scaled observations, float64, shape (n,); the compiled pass is kept."""
+        if self._fast_critic is not None:
+            values = self._fast_critic.forward(features, keep=True)[:, 0]
+        else:
+            with th.no_grad():
+                values = self.policy.value(th.as_tensor(features, device=self.device)).cpu().numpy()
+        return values.astype(np.float64)
+
+    def _train(
+        self,
+        features: np.ndarray,
+        actions: np.ndarray,
+        targets: np.ndarray,
+        stds: np.ndarray,
+        kept_rows: np.ndarray | None = None,
+    ) -> None:
+        """
+        One critic step toward ``targets`` and the actor rule, on a batch of ready states.
+
+        :param features: scaled observations, float32, shape (m, obs_dim)
+        :param actions: the actions taken, float32, shape (m, act_dim)
+        :param targets: the critic's targets, float64, shape (m,)
+        :param stds: the sigma each action was drawn with, shape (m,)
+        :param kept_rows: the rows of these states in the forward passes the compiled networks kept
+            (when no step has been taken since), or None
+        """
+        if self._fast_critic is not None:
+            values = self._fast_critic.train_value(features, targets, kept_rows)
+            advantages = targets - values.astype(np.float64)
+        else:
+            values_t = self.policy.value(th.as_tensor(features, device=self.device))
+            advantages = targets - values_t.detach().cpu().numpy().astype(np.float64)
         critic_loss_value = 0.5 * float(np.mean(np.square(advantages)))
         if not math.isfinite(critic_loss_value):
             raise DivergenceError(
                 f"The critic diverged at step {self.num_timesteps}: its loss is {critic_loss_value}. "
                 "Try a smaller critic_learning_rate."
             )
-        critic_loss = 0.5 * (targets_t - values).square().mean()
-        policy.critic_optimizer.zero_grad(set_to_none=True)
-        critic_loss.backward()
-        policy.critic_optimizer.step()
+        if self._fast_critic is None:
+            critic_loss = 0.5 * (th.as_tensor(targets, device=self.device, dtype=th.float32) - values_t).square().mean()
+            self.policy.critic_optimizer.zero_grad(set_to_none=True)
+            critic_loss.backward()
+            self.policy.critic_optimizer.step()
 
-        self._train_actor(features, actions_t, advantages, stds)
+        self._kept_rows = kept_rows
+        self._train_actor(features, actions, advantages, stds)
 
         self._n_updates += 1
-        self._stats["critic_loss"] += critic_loss_value * len(targets)
-        self._stats["td_error"] += float(advantages.sum())
-        self._stats["positive"] += int((advantages > 0).sum())
-        self._stats["samples"] += len(targets)
+        stats = self._stats
+        stats["critic_loss"] += critic_loss_value * len(targets)
+        stats["td_error"] += float(advantages.sum())
+        stats["positive"] += int((advantages > 0).sum())
+        stats["samples"] += len(targets)
 
-    def _actor_step(self, features: th.Tensor, actions: th.Tensor, weights: np.ndarray) -> None:
+    def _actor_step(self, features: np.ndarray, actions: np.ndarray, weights: np.ndarray) -> None:
         """
         One actor optimiser step on mean_i w_i 0.5 ||mu(S_i) - A_i||^2 (samples with w_i = 0 skipped;
         none left: no step, so that Adam's momentum does not move the weights on its own).
 
-        :param features: scaled observations, shape (m, obs_dim)
+        :param features: scaled observations, float32, shape (m, obs_dim)
         :param actions: the actions taken, shape (m, act_dim)
         :param weights: one weight per sample, shape (m,)
         """
         active = np.flatnonzero(weights)
         if active.size == 0:
             return
+        kept_rows, self._kept_rows = self._kept_rows, None  # only the first step of a round can reuse them
         if active.size < len(weights):
-            index = th.as_tensor(active, device=self.device)
-            features, actions = features[index], actions[index]
-        weights_t = th.as_tensor(weights[active], device=self.device, dtype=th.float32)
-        mean = self.policy.actor_mean(features)
-        actor_loss = (weights_t * 0.5 * (mean - actions).square().sum(dim=1)).sum() / len(weights)
-        actor_loss_value = float(actor_loss.detach())
+            features, actions = features[active], actions[active]
+            kept_rows = None if kept_rows is None else kept_rows[active]
+        if self._fast_actor is not None:
+            actor_loss_value = self._fast_actor.train_mean(features, actions, weights[active], len(weights), kept_rows)
+        else:
+            weights_t = th.as_tensor(weights[active], device=self.device, dtype=th.float32)
+            mean = self.policy.actor_mean(th.as_tensor(features, device=self.device))
+            actions_t = th.as_tensor(actions, device=self.device, dtype=th.float32)
+            actor_loss = (weights_t * 0.5 * (mean - actions_t).square().sum(dim=1)).sum() / len(weights)
+            actor_loss_value = float(actor_loss.detach())
         if not math.isfinite(actor_loss_value):
             raise DivergenceError(
                 f"The actor diverged at step {self.num_timesteps}: its loss is {actor_loss_value}. "
                 "Try a smaller actor_learning_rate."
             )
-        self.policy.actor_optimizer.zero_grad(set_to_none=True)
-        actor_loss.backward()
-        self.policy.actor_optimizer.step()
+        if self._fast_actor is None:
+            self.policy.actor_optimizer.zero_grad(set_to_none=True)
+            actor_loss.backward()
+            self.policy.actor_optimizer.step()
         self._n_actor_updates += 1
         self._stats["actor_loss"] += actor_loss_value
         self._stats["actor_steps"] += 1

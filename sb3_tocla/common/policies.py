@@ -11,6 +11,8 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
+from sb3_tocla.common.fast_mlp import FastMLP, unsupported_reason
+
 __all__ = ["DEFAULT_ADAM_EPS", "OnlineActorCriticPolicy"]
 
 # Adam's epsilon for both networks. With batch-1 online updates most gradient entries are tiny, and
@@ -47,6 +49,9 @@ class OnlineActorCriticPolicy(BasePolicy):
     :param optimizer_kwargs: keyword arguments of the optimiser, without the learning rate; for Adam
         and AdamW they update the defaults ``eps=0.01, fused=True``
     :param exploration_std: standard deviation used by ``predict(deterministic=False)``
+    :param fast_updates: train with the compiled kernels of :mod:`sb3_tocla.common.fast_mlp` when the
+        networks and optimisers allow it (an MLP with ReLU or Tanh, ``torch.optim.Adam`` without weight
+        decay or amsgrad, on the CPU); False: always use autograd and the optimisers' ``step()``
     """
 
     def __init__(
@@ -61,6 +66,7 @@ class OnlineActorCriticPolicy(BasePolicy):
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
         exploration_std: float = 1.0,
+        fast_updates: bool = True,
     ) -> None:
         if not isinstance(observation_space, spaces.Box) or len(observation_space.shape) != 1:
             raise ValueError(f"observation_space must be a one-dimensional Box, got {observation_space}")
@@ -84,6 +90,7 @@ class OnlineActorCriticPolicy(BasePolicy):
         self.activation_fn = activation_fn
         self.normalize_observations = normalize_observations
         self.exploration_std = exploration_std
+        self.fast_updates = fast_updates
 
         obs_dim = int(observation_space.shape[0])
         act_dim = int(np.prod(action_space.shape))
@@ -102,6 +109,8 @@ class OnlineActorCriticPolicy(BasePolicy):
         offset = np.where(finite, -low * scale - 1.0, 0.0)
         self.register_buffer("obs_scale", th.as_tensor(scale, dtype=th.float32), persistent=False)
         self.register_buffer("obs_offset", th.as_tensor(offset, dtype=th.float32), persistent=False)
+        self._obs_scale_np = scale.astype(np.float32)
+        self._obs_offset_np = offset.astype(np.float32)
         self.register_buffer("action_low", th.as_tensor(action_space.low, dtype=th.float32), persistent=False)
         half_range = (action_space.high.astype(np.float64) - action_space.low) / 2.0
         self.register_buffer("action_half_range", th.as_tensor(half_range, dtype=th.float32), persistent=False)
@@ -123,11 +132,38 @@ class OnlineActorCriticPolicy(BasePolicy):
                 optimizer_class=self.optimizer_class,
                 optimizer_kwargs=self.optimizer_kwargs,
                 exploration_std=self.exploration_std,
+                fast_updates=self.fast_updates,
                 actor_lr_schedule=self._dummy_schedule,
                 critic_lr_schedule=self._dummy_schedule,
             )
         )
         return data
+
+    def fast_kernels(self) -> tuple[FastMLP, FastMLP] | str:
+        """
+        The compiled actor and critic steps, bound to the current parameters and optimiser states.
+
+        :return: ``(actor, critic)``, or why they cannot be used (``fast_updates=False`` or unsupported)
+        """
+        if not self.fast_updates:
+            return "fast_updates is False"
+        networks = (("actor", self.actor, self.actor_optimizer), ("critic", self.critic, self.critic_optimizer))
+        for name, net, optimizer in networks:
+            reason = unsupported_reason(net, optimizer)
+            if reason is not None:
+                return f"{name}: {reason}"
+        actor = FastMLP(
+            self.actor,
+            self.actor_optimizer,
+            output="tanh_box",
+            low=self.action_low.cpu().numpy(),
+            half_range=self.action_half_range.cpu().numpy(),
+        )
+        return actor, FastMLP(self.critic, self.critic_optimizer)
+
+    def scale_observation_numpy(self, obs: np.ndarray) -> np.ndarray:
+        """:meth:`scale_observation` on a numpy array (the same float32 operations)."""
+        return obs.astype(np.float32) * self._obs_scale_np + self._obs_offset_np
 
     def scale_observation(self, obs: th.Tensor) -> th.Tensor:
         """Map raw observations to the network input (finite bounds to [-1, 1])."""
