@@ -76,8 +76,16 @@ def test_mean_step_matches_autograd_and_adam():
     reference = _net(2, [40, 30], 2, nn.ReLU, seed=1)
     fast = copy.deepcopy(reference)
     reference_optimizer = th.optim.Adam(reference.parameters(), lr=2e-3, eps=0.01)
+    # inputs scaled by the kernel as the policy scales observations
+    scale, offset = np.array([2.0, 0.5], dtype=np.float32), np.array([-1.0, 0.25], dtype=np.float32)
     kernel = FastMLP(
-        fast, th.optim.Adam(fast.parameters(), lr=2e-3, eps=0.01), output="tanh_box", low=low, half_range=half_range
+        fast,
+        th.optim.Adam(fast.parameters(), lr=2e-3, eps=0.01),
+        input_scale=scale,
+        input_offset=offset,
+        output="tanh_box",
+        low=low,
+        half_range=half_range,
     )
     rng = np.random.default_rng(1)
     with flush_denormals():
@@ -87,7 +95,8 @@ def test_mean_step_matches_autograd_and_adam():
             actions = rng.uniform(low, low + 2 * half_range, (batch, 2)).astype(np.float32)
             weights = rng.uniform(0.1, 2.0, batch)
             denominator = batch + step % 2
-            mean = th.as_tensor(low) + (th.tanh(reference(th.as_tensor(x))) + 1.0) * th.as_tensor(half_range)
+            features = th.as_tensor(x) * th.as_tensor(scale) + th.as_tensor(offset)
+            mean = th.as_tensor(low) + (th.tanh(reference(features)) + 1.0) * th.as_tensor(half_range)
             loss = (th.as_tensor(weights, dtype=th.float32) * 0.5 * (mean - th.as_tensor(actions)).square().sum(1)).sum()
             loss = loss / denominator
             reference_optimizer.zero_grad()
@@ -97,7 +106,8 @@ def test_mean_step_matches_autograd_and_adam():
             assert fast_loss == pytest.approx(loss.item(), rel=1e-4, abs=1e-7)
     _assert_same_parameters(reference, fast)
     with th.no_grad():
-        mean = th.as_tensor(low) + (th.tanh(reference(th.as_tensor(x))) + 1.0) * th.as_tensor(half_range)
+        features = th.as_tensor(x) * th.as_tensor(scale) + th.as_tensor(offset)
+        mean = th.as_tensor(low) + (th.tanh(reference(features)) + 1.0) * th.as_tensor(half_range)
     np.testing.assert_allclose(kernel.forward(x), mean.numpy(), rtol=0, atol=ATOL)
 
 
@@ -111,6 +121,7 @@ def test_kept_forward_pass_is_reused_once():
     # the step dropped the kept pass: the next step with rows computes a new forward pass
     after = kernel.forward(x[1:])[0, 0]
     assert after != before[1, 0]
+    assert kernel.finite
     assert kernel.train_value(x[1:], np.array([3.0]), rows=np.array([0]))[0] == after
 
 
@@ -125,6 +136,21 @@ def test_rebinds_after_the_optimizer_state_is_replaced():
     optimizer.load_state_dict(saved)  # new state tensors
     kernel.train_value(x, target)
     assert float(optimizer.state[net[0].weight]["step"]) == 2.0
+
+
+def test_forward_reports_non_finite_outputs():
+    net = _net(2, [8], 1, nn.ReLU, seed=4)
+    kernel = FastMLP(net, th.optim.Adam(net.parameters()))
+    kernel.forward(np.ones((1, 2), dtype=np.float32))
+    assert kernel.finite
+    kernel.forward(np.array([[np.nan, 0.0]], dtype=np.float32))
+    assert not kernel.finite
+    # a non-finite loss takes no step: neither the weights nor Adam's step counter move
+    before = net[0].weight.detach().clone()
+    kernel.train_value(np.ones((1, 2), dtype=np.float32), np.array([np.inf]))
+    assert th.equal(before, net[0].weight) and float(kernel.optimizer.state[net[0].weight]["step"]) == 0
+    kernel.train_value(np.ones((1, 2), dtype=np.float32), np.array([1.0]))
+    assert not th.equal(before, net[0].weight)
 
 
 def test_unsupported_networks_and_optimizers_are_named():

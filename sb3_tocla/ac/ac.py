@@ -89,6 +89,6 @@ class AC(OnlineActorCritic):
         # critic target: R_{t+1} + gamma V(S_{t+1})
         return OneStepReturn(self.gamma)
 
-    def _train_actor(self, features: np.ndarray, actions: np.ndarray, advantages: np.ndarray, stds: np.ndarray) -> None:
+    def _train_actor(self, obs: np.ndarray, actions: np.ndarray, advantages: np.ndarray, stds: np.ndarray) -> None:
         # -delta log N(A; mu, sigma^2) has the gradient of (delta / sigma^2) 0.5 ||mu - A||^2
-        self._actor_step(features, actions, policy_gradient_weights(advantages, stds))
+        self._actor_step(obs, actions, policy_gradient_weights(advantages, stds))

@@ -95,11 +95,11 @@ class CACLA(OnlineActorCritic):
         # critic target: R_{t+1} + gamma V(S_{t+1})
         return OneStepReturn(self.gamma)
 
-    def _train_actor(self, features: np.ndarray, actions: np.ndarray, advantages: np.ndarray, stds: np.ndarray) -> None:
+    def _train_actor(self, obs: np.ndarray, actions: np.ndarray, advantages: np.ndarray, stds: np.ndarray) -> None:
         # CACLA: where delta > 0, move mu(S) toward the action that did better than expected
         if not self.variance_scaled:
-            self._actor_step(features, actions, cacla_weights(advantages))
+            self._actor_step(obs, actions, cacla_weights(advantages))
             return
         repeats, self._delta_variance = variance_scaled_repeats(advantages, self._delta_variance)
         for r in range(int(repeats.max(initial=0))):
-            self._actor_step(features, actions, (repeats > r).astype(np.float64))
+            self._actor_step(obs, actions, (repeats > r).astype(np.float64))

@@ -24,7 +24,6 @@ import math
 import numba
 import numpy as np
 import torch as th
-from numba.typed import List
 from torch import nn
 
 __all__ = ["ACTIVATIONS", "FastMLP", "unsupported_reason"]
@@ -38,22 +37,33 @@ _JIT = dict(cache=True, fastmath=_FASTMATH, error_model="numpy", nogil=True)
 #: activation classes the kernels implement, and their codes
 ACTIVATIONS: dict[type[nn.Module], int] = {nn.ReLU: 0, nn.Tanh: 1}
 # output transforms
-_IDENTITY, _TANH_BOX = 0, 1
+_LINEAR, _TANH_BOX = 0, 1
+
+
+@numba.njit(cache=True, error_model="numpy", nogil=True)
+def _all_finite(a):  # pragma: no cover - compiled
+    # no fast-math here: under it the compiler may fold the test away
+    for value in a.ravel():  # noqa: SIM110 (compiled: a plain loop)
+        if not np.isfinite(value):
+            return False
+    return True
 
 
 @numba.njit(**_JIT)
-def _forward(weights, biases, x, activation):  # pragma: no cover - compiled
-    """The outputs of every layer: ``[x, h_1, ..., z_L]`` (the last one before any output transform)."""
-    outs = List()
-    outs.append(x)
+def _forward(weights, biases, x, scale, offset, outs, activation):  # pragma: no cover - compiled
+    """Fill ``outs`` with the scaled input and the output of every layer (the last one is linear)."""
     n_layers = len(weights)
     batch = x.shape[0]
+    x_scaled = outs[0]
+    for b in range(batch):
+        for j in range(x.shape[1]):
+            x_scaled[b, j] = x[b, j] * scale[j] + offset[j]
     for layer in range(n_layers):
         w = weights[layer]
         bias = biases[layer]
         n_out, n_in = w.shape
         h_in = outs[layer]
-        out = np.empty((batch, n_out), dtype=np.float32)
+        out = outs[layer + 1]
         hidden = layer < n_layers - 1
         for b in range(batch):
             hb = h_in[b]
@@ -64,22 +74,36 @@ def _forward(weights, biases, x, activation):  # pragma: no cover - compiled
                     s += row[j] * hb[j]
                 z = s + bias[i]
                 if hidden:
-                    z = max(z, np.float32(0.0)) if activation == 0 else np.tanh(z)
+                    if activation == 1:
+                        z = np.tanh(z)
+                    elif z < 0.0:  # as torch's ReLU: NaN stays NaN
+                        z = np.float32(0.0)
                 out[b, i] = z
-        outs.append(out)
-    return outs
 
 
 @numba.njit(**_JIT)
-def _predict(weights, biases, x, activation):  # pragma: no cover - compiled
-    return _forward(weights, biases, x, activation)[-1]
+def _predict(weights, biases, x, scale, offset, outs, activation, output, low, half_range):  # pragma: no cover - compiled
+    """The network's output after the output transform, and whether it is all finite."""
+    _forward(weights, biases, x, scale, offset, outs, activation)
+    z = outs[-1]
+    result = np.empty_like(z)
+    for b in range(z.shape[0]):
+        for k in range(z.shape[1]):
+            y = z[b, k]
+            if output == 1:
+                y = low[k] + (np.tanh(y) + np.float32(1.0)) * half_range[k]
+            result[b, k] = y
+    return result, _all_finite(result)
 
 
 @numba.njit(**_JIT)
-def _predict_keep(weights, biases, x, activation):  # pragma: no cover - compiled
-    # (a typed List is slow to index from Python: the output comes separately)
-    outs = _forward(weights, biases, x, activation)
-    return outs, outs[-1]
+def _gather(source, rows, target):  # pragma: no cover - compiled
+    """Copy some rows of every layer's output into a smaller batch."""
+    for layer in range(len(source)):
+        src = source[layer]
+        dst = target[layer]
+        for r in range(rows.shape[0]):
+            dst[r, :] = src[rows[r], :]
 
 
 @numba.njit(**_JIT)
@@ -171,19 +195,11 @@ def _backward_adam(
                 for j in range(n_in):
                     h = hb[j]
                     if activation == 0:
-                        gb[j] = gb[j] if h > 0.0 else np.float32(0.0)
+                        if h <= 0.0:  # torch's threshold_backward
+                            gb[j] = np.float32(0.0)
                     else:
                         gb[j] *= np.float32(1.0) - h * h
             grad_top = grad_in
-
-
-@numba.njit(**_JIT)
-def _rows(outs, rows):  # pragma: no cover - compiled
-    """The layer outputs of some rows of a batch, as a new batch."""
-    picked = List()
-    for out in outs:
-        picked.append(np.ascontiguousarray(out[rows]))
-    return picked
 
 
 @numba.njit(**_JIT)
@@ -195,11 +211,9 @@ def _train_value(
     values = outs[-1][:, 0].copy()
     batch = values.shape[0]
     grad = np.empty((batch, 1), dtype=np.float32)
-    finite = True
     for b in range(batch):
         grad[b, 0] = (values[b] - np.float32(targets[b])) / np.float32(batch)
-        finite = finite and np.isfinite(grad[b, 0])
-    if finite:
+    if _all_finite(grad):
         _backward_adam(
             weights, biases, exp_avgs_w, exp_avg_sqs_w, exp_avgs_b, exp_avg_sqs_b, steps, outs, grad, activation,
             lr, beta1, beta2, eps,
@@ -230,7 +244,7 @@ def _train_mean(
             grad[b, k] = w * diff * half_range[k] * (np.float32(1.0) - t * t)
         loss += sample_weights[b] * 0.5 * sq
     loss /= denominator
-    if np.isfinite(loss):
+    if _all_finite(np.array([loss])):
         _backward_adam(
             weights, biases, exp_avgs_w, exp_avg_sqs_w, exp_avgs_b, exp_avg_sqs_b, steps, outs, grad, activation,
             lr, beta1, beta2, eps,
@@ -272,10 +286,14 @@ class FastMLP:
     """
     The compiled forward pass and Adam training step of one MLP and its ``torch.optim.Adam``.
 
-    Call :meth:`bind` again after the parameters or the optimiser state were replaced (a load).
+    Inputs are raw observations: the kernels apply the policy's observation scaling first. The
+    parameters and Adam's moments are the torch tensors themselves (numpy views of them); after
+    ``optimizer.load_state_dict`` the views are taken again at the next call.
 
     :param net: the network (see :func:`unsupported_reason` for what is supported)
     :param optimizer: its Adam optimiser
+    :param input_scale: x -> x * input_scale + input_offset before the first layer
+    :param input_offset: see ``input_scale``
     :param output: ``"linear"``, or ``"tanh_box"`` for ``low + (tanh(z) + 1) * half_range``
     :param low: lower bound of the box (``"tanh_box"``)
     :param half_range: half of the box's range (``"tanh_box"``)
@@ -285,6 +303,8 @@ class FastMLP:
         self,
         net: nn.Sequential,
         optimizer: th.optim.Adam,
+        input_scale: np.ndarray | None = None,
+        input_offset: np.ndarray | None = None,
         output: str = "linear",
         low: np.ndarray | None = None,
         half_range: np.ndarray | None = None,
@@ -294,13 +314,27 @@ class FastMLP:
             raise ValueError(f"FastMLP cannot train this network: {reason}")
         if output not in ("linear", "tanh_box"):
             raise ValueError(f"output must be 'linear' or 'tanh_box', got {output!r}")
+        if output == "tanh_box" and (low is None or half_range is None):
+            raise ValueError("output='tanh_box' needs low and half_range")
         self.net = net
         self.optimizer = optimizer
-        self.output = output
+        linears = list(net)[0::2]
         activations = list(net)[1::2]
         self.activation = ACTIVATIONS[type(activations[0])] if activations else 0
-        self.low = None if low is None else np.asarray(low, dtype=np.float32).ravel()
-        self.half_range = None if half_range is None else np.asarray(half_range, dtype=np.float32).ravel()
+        self.widths = [linears[0].in_features] + [layer.out_features for layer in linears]
+        in_dim = self.widths[0]
+        self.input_scale = np.ones(in_dim, np.float32) if input_scale is None else np.asarray(input_scale, np.float32)
+        self.input_offset = np.zeros(in_dim, np.float32) if input_offset is None else np.asarray(input_offset, np.float32)
+        self.output = output
+        self._output_code = _TANH_BOX if output == "tanh_box" else _LINEAR
+        empty = np.zeros(0, dtype=np.float32)
+        self.low = empty if low is None else np.ascontiguousarray(low, dtype=np.float32).ravel()
+        self.half_range = empty if half_range is None else np.ascontiguousarray(half_range, dtype=np.float32).ravel()
+        #: whether the last :meth:`forward` output was all finite
+        self.finite = True
+        self._work: dict[int, tuple[np.ndarray, ...]] = {}
+        self._keep: dict[int, tuple[np.ndarray, ...]] = {}
+        self._kept: tuple[np.ndarray, ...] | None = None
         self.bind()
 
     def bind(self) -> None:
@@ -332,7 +366,7 @@ class FastMLP:
             steps.append(step.view(1).numpy())
         self._steps = tuple(steps)
         self._bound_state = state
-        self._kept: List | None = None
+        self._kept = None
 
     def _state(self) -> tuple:
         if self.optimizer.state is not self._bound_state:
@@ -344,39 +378,47 @@ class FastMLP:
         beta1, beta2 = group["betas"]
         return float(group["lr"]), float(beta1), float(beta2), float(group["eps"])
 
-    def _layer_outputs(self, x: np.ndarray, rows: np.ndarray | None) -> List:
+    def _buffers(self, pool: dict[int, tuple[np.ndarray, ...]], batch: int) -> tuple[np.ndarray, ...]:
+        buffers = pool.get(batch)
+        if buffers is None:
+            buffers = pool[batch] = tuple(np.empty((batch, width), dtype=np.float32) for width in self.widths)
+        return buffers
+
+    def _layer_outputs(self, x: np.ndarray, rows: np.ndarray | None) -> tuple[np.ndarray, ...]:
         # the kept forward pass when it is still valid, else a new one
         if rows is not None and self._kept is not None:
-            outs = _rows(self._kept, rows)
+            outs = self._buffers(self._work, len(rows))
+            _gather(self._kept, np.asarray(rows, dtype=np.int64), outs)
         else:
-            outs = _forward(self._weights, self._biases, np.ascontiguousarray(x, dtype=np.float32), self.activation)
-        self._kept = None  # the step below changes the weights
+            x = np.ascontiguousarray(x, dtype=np.float32)
+            outs = self._buffers(self._work, len(x))
+            _forward(self._weights, self._biases, x, self.input_scale, self.input_offset, outs, self.activation)
+        self._kept = None  # the step that follows changes the weights
         return outs
 
     def forward(self, x: np.ndarray, keep: bool = False) -> np.ndarray:
         """
-        The network's output (after the output transform) on a batch.
+        The network's output (after the output transform) on a batch; :attr:`finite` says whether it is all finite.
 
-        :param x: inputs, float32, shape (batch, in_dim)
+        :param x: raw inputs, shape (batch, in_dim)
         :param keep: keep the layer outputs, so that the next training step on some of these rows
             (its ``rows`` argument) does not repeat the forward pass; any training step drops them
         :return: outputs, float32, shape (batch, out_dim)
         """
         x = np.ascontiguousarray(x, dtype=np.float32)
-        if keep:
-            self._kept, z = _predict_keep(self._weights, self._biases, x, self.activation)
-        else:
-            self._kept = None
-            z = _predict(self._weights, self._biases, x, self.activation)
-        if self.output == "linear":
-            return z
-        return self.low + (np.tanh(z) + np.float32(1.0)) * self.half_range
+        outs = self._buffers(self._keep if keep else self._work, len(x))
+        self._kept = outs if keep else None
+        result, self.finite = _predict(
+            self._weights, self._biases, x, self.input_scale, self.input_offset, outs, self.activation,
+            self._output_code, self.low, self.half_range,
+        )  # fmt: skip
+        return result
 
     def train_value(self, x: np.ndarray, targets: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
         """
         One Adam step on ``0.5 mean (target - V(x))^2`` (a one-output network with a linear output).
 
-        :param x: inputs, float32, shape (batch, in_dim)
+        :param x: raw inputs, shape (batch, in_dim)
         :param targets: regression targets, float64, shape (batch,)
         :param rows: the rows of the kept forward pass that hold ``x`` (see :meth:`forward`), if any
         :return: V(x) before the step, float32, shape (batch,); no step is taken when the loss is not finite
@@ -391,7 +433,7 @@ class FastMLP:
         """
         One Adam step on ``sum_i w_i 0.5 ||mu(x_i) - a_i||^2 / denominator`` (a ``"tanh_box"`` output).
 
-        :param x: inputs, float32, shape (batch, in_dim)
+        :param x: raw inputs, shape (batch, in_dim)
         :param actions: the actions to move toward, shape (batch, out_dim)
         :param weights: one weight per sample, float64, shape (batch,)
         :param denominator: the loss's denominator

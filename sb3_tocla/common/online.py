@@ -220,11 +220,11 @@ class OnlineActorCritic(BaseAlgorithm):
         """The critic target of one env: TD(0) or the K-bounded lambda-return."""
         raise NotImplementedError
 
-    def _train_actor(self, features: np.ndarray, actions: np.ndarray, advantages: np.ndarray, stds: np.ndarray) -> None:
+    def _train_actor(self, obs: np.ndarray, actions: np.ndarray, advantages: np.ndarray, stds: np.ndarray) -> None:
         """
         The actor rule: update the actor from samples whose advantage is known.
 
-        :param features: scaled observations S, float32, shape (m, obs_dim)
+        :param obs: raw observations of the states S, shape (m, obs_dim)
         :param actions: actions A taken in S, shape (m, act_dim)
         :param advantages: target - V(S), computed before the critic step, shape (m,)
         :param stds: the exploration sigma under which each A was drawn, shape (m,)
@@ -353,12 +353,12 @@ class OnlineActorCritic(BaseAlgorithm):
         # V(S_{t+1}), with the same weights, and the compiled update reuses them.
         obs = self._last_obs
         assert isinstance(obs, np.ndarray)
-        features = policy.scale_observation_numpy(obs)
-        heads = [pending[i][0][0] if pending[i] else features[i : i + 1] for i in range(n_envs)]
+        heads = [pending[i][0][0] if pending[i] else obs[i : i + 1] for i in range(n_envs)]
 
         # A_t = clip(mu(S_t) + N(0, sigma^2), low, high)
-        mean_np = self._actor_means(np.concatenate([features, *heads]))[:n_envs]
-        if not np.isfinite(mean_np).all():
+        mean_np, finite = self._actor_means(np.concatenate([obs, *heads]))
+        mean_np = mean_np[:n_envs]
+        if not finite:
             raise DivergenceError(f"The actor diverged at step {self.num_timesteps + n_envs}: its output is {mean_np}.")
         noise = self._noise_rng.standard_normal(mean_np.shape, dtype=np.float32)
         noise *= self.exploration_stds[:, None].astype(np.float32)
@@ -378,14 +378,15 @@ class OnlineActorCritic(BaseAlgorithm):
                 if infos[i].get("TimeLimit.truncated", False):
                     terminated[i] = False
                     next_obs[i] = infos[i]["terminal_observation"]
-        next_values = self._values(np.concatenate([policy.scale_observation_numpy(next_obs), *heads]))[:n_envs]
-        if not np.isfinite(next_values).all():
+        next_values, finite = self._values(np.concatenate([next_obs, *heads]))
+        next_values = next_values[:n_envs]
+        if not finite:
             raise DivergenceError(f"The critic diverged at step {self.num_timesteps}: V(S') is {next_values}.")
 
         ready: list[list[tuple[np.ndarray, np.ndarray, float]]] = []
         for i in range(n_envs):
             env_pending = pending[i]
-            env_pending.append((features[i : i + 1], actions[i : i + 1]))
+            env_pending.append((obs[i : i + 1], actions[i : i + 1]))
             targets = self._return_estimators[i].step(
                 float(rewards[i]), float(next_values[i]), bool(terminated[i]), bool(dones[i] and not terminated[i])
             )
@@ -420,25 +421,27 @@ class OnlineActorCritic(BaseAlgorithm):
         callback.update_locals(locals())
         return callback.on_step()
 
-    def _actor_means(self, features: np.ndarray) -> np.ndarray:
-        """mu(S) for scaled observations, float32, shape (n, act_dim); the compiled pass is kept."""
+    def _actor_means(self, obs: np.ndarray) -> tuple[np.ndarray, bool]:
+        """mu(S) for raw observations, float32, shape (n, act_dim), and whether it is finite; the compiled pass is kept."""
         if self._fast_actor is not None:
-            return self._fast_actor.forward(features, keep=True)
+            return self._fast_actor.forward(obs, keep=True), self._fast_actor.finite
         with th.no_grad():
-            return self.policy.actor_mean(th.as_tensor(features, device=self.device)).cpu().numpy()
+            features = self.policy.scale_observation(th.as_tensor(obs, device=self.device))
+            mean = self.policy.actor_mean(features).cpu().numpy()
+        return mean, bool(np.isfinite(mean).all())
 
-    def _values(self, features: np.ndarray) -> np.ndarray:
-        """V(S) for scaled observations, float64, shape (n,); the compiled pass is kept."""
+    def _values(self, obs: np.ndarray) -> tuple[np.ndarray, bool]:
+        """V(S) for raw observations, float64, shape (n,), and whether it is finite; the compiled pass is kept."""
         if self._fast_critic is not None:
-            values = self._fast_critic.forward(features, keep=True)[:, 0]
-        else:
-            with th.no_grad():
-                values = self.policy.value(th.as_tensor(features, device=self.device)).cpu().numpy()
-        return values.astype(np.float64)
+            return self._fast_critic.forward(obs, keep=True)[:, 0].astype(np.float64), self._fast_critic.finite
+        with th.no_grad():
+            features = self.policy.scale_observation(th.as_tensor(obs, device=self.device))
+            values = self.policy.value(features).cpu().numpy().astype(np.float64)
+        return values, bool(np.isfinite(values).all())
 
     def _train(
         self,
-        features: np.ndarray,
+        obs: np.ndarray,
         actions: np.ndarray,
         targets: np.ndarray,
         stds: np.ndarray,
@@ -447,7 +450,7 @@ class OnlineActorCritic(BaseAlgorithm):
         """
         One critic step toward ``targets`` and the actor rule, on a batch of ready states.
 
-        :param features: scaled observations, float32, shape (m, obs_dim)
+        :param obs: the states' raw observations, shape (m, obs_dim)
         :param actions: the actions taken, float32, shape (m, act_dim)
         :param targets: the critic's targets, float64, shape (m,)
         :param stds: the sigma each action was drawn with, shape (m,)
@@ -455,10 +458,10 @@ class OnlineActorCritic(BaseAlgorithm):
             (when no step has been taken since), or None
         """
         if self._fast_critic is not None:
-            values = self._fast_critic.train_value(features, targets, kept_rows)
+            values = self._fast_critic.train_value(obs, targets, kept_rows)
             advantages = targets - values.astype(np.float64)
         else:
-            values_t = self.policy.value(th.as_tensor(features, device=self.device))
+            values_t = self.policy.value(self.policy.scale_observation(th.as_tensor(obs, device=self.device)))
             advantages = targets - values_t.detach().cpu().numpy().astype(np.float64)
         critic_loss_value = 0.5 * float(np.mean(np.square(advantages)))
         if not math.isfinite(critic_loss_value):
@@ -473,7 +476,7 @@ class OnlineActorCritic(BaseAlgorithm):
             self.policy.critic_optimizer.step()
 
         self._kept_rows = kept_rows
-        self._train_actor(features, actions, advantages, stds)
+        self._train_actor(obs, actions, advantages, stds)
 
         self._n_updates += 1
         stats = self._stats
@@ -482,12 +485,12 @@ class OnlineActorCritic(BaseAlgorithm):
         stats["positive"] += int((advantages > 0).sum())
         stats["samples"] += len(targets)
 
-    def _actor_step(self, features: np.ndarray, actions: np.ndarray, weights: np.ndarray) -> None:
+    def _actor_step(self, obs: np.ndarray, actions: np.ndarray, weights: np.ndarray) -> None:
         """
         One actor optimiser step on mean_i w_i 0.5 ||mu(S_i) - A_i||^2 (samples with w_i = 0 skipped;
         none left: no step, so that Adam's momentum does not move the weights on its own).
 
-        :param features: scaled observations, float32, shape (m, obs_dim)
+        :param obs: raw observations, shape (m, obs_dim)
         :param actions: the actions taken, shape (m, act_dim)
         :param weights: one weight per sample, shape (m,)
         """
@@ -496,13 +499,13 @@ class OnlineActorCritic(BaseAlgorithm):
             return
         kept_rows, self._kept_rows = self._kept_rows, None  # only the first step of a round can reuse them
         if active.size < len(weights):
-            features, actions = features[active], actions[active]
+            obs, actions = obs[active], actions[active]
             kept_rows = None if kept_rows is None else kept_rows[active]
         if self._fast_actor is not None:
-            actor_loss_value = self._fast_actor.train_mean(features, actions, weights[active], len(weights), kept_rows)
+            actor_loss_value = self._fast_actor.train_mean(obs, actions, weights[active], len(weights), kept_rows)
         else:
             weights_t = th.as_tensor(weights[active], device=self.device, dtype=th.float32)
-            mean = self.policy.actor_mean(th.as_tensor(features, device=self.device))
+            mean = self.policy.actor_mean(self.policy.scale_observation(th.as_tensor(obs, device=self.device)))
             actions_t = th.as_tensor(actions, device=self.device, dtype=th.float32)
             actor_loss = (weights_t * 0.5 * (mean - actions_t).square().sum(dim=1)).sum() / len(weights)
             actor_loss_value = float(actor_loss.detach())

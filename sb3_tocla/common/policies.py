@@ -152,18 +152,16 @@ class OnlineActorCriticPolicy(BasePolicy):
             reason = unsupported_reason(net, optimizer)
             if reason is not None:
                 return f"{name}: {reason}"
+        scaling = dict(input_scale=self._obs_scale_np, input_offset=self._obs_offset_np)
         actor = FastMLP(
             self.actor,
             self.actor_optimizer,
+            **scaling,
             output="tanh_box",
             low=self.action_low.cpu().numpy(),
             half_range=self.action_half_range.cpu().numpy(),
         )
-        return actor, FastMLP(self.critic, self.critic_optimizer)
-
-    def scale_observation_numpy(self, obs: np.ndarray) -> np.ndarray:
-        """:meth:`scale_observation` on a numpy array (the same float32 operations)."""
-        return obs.astype(np.float32) * self._obs_scale_np + self._obs_offset_np
+        return actor, FastMLP(self.critic, self.critic_optimizer, **scaling)
 
     def scale_observation(self, obs: th.Tensor) -> th.Tensor:
         """Map raw observations to the network input (finite bounds to [-1, 1])."""
