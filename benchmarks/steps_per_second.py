@@ -1,10 +1,12 @@
 """Learning steps per second of each algorithm next to SB3's A2C(n_steps=1) and SAC(train_freq=1), in one process.
 
-Same 400-300 networks, one torch thread, MountainCarContinuous-v0, through the public ``learn()``.
-The machines are noisy: every model is timed in several interleaved rounds and the table gives the
-median steps/s and the median of the per-round ratios to A2C.
+Same 400-300 networks, one torch thread, MountainCarContinuous-v0, through the public ``learn()``
+with each algorithm's defaults. The machines are noisy: every model is timed in several interleaved
+rounds and the table gives the median steps/s and the median of the per-round ratios to A2C.
+``--autograd`` adds each algorithm with ``fast_updates=False`` (autograd and ``torch.optim.Adam``,
+the path before the compiled updates).
 
-    python benchmarks/steps_per_second.py --steps 2000 --rounds 3 --output steps_per_second.json
+    python benchmarks/steps_per_second.py --steps 3000 --rounds 5 --autograd --output steps_per_second.json
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ ENV_ID = "MountainCarContinuous-v0"
 NET = [400, 300]
 
 
-def make_models() -> dict[str, object]:
+def make_models(autograd: bool) -> dict[str, object]:
     models: dict[str, object] = {
         "A2C(n_steps=1)": A2C("MlpPolicy", ENV_ID, n_steps=1, seed=0, policy_kwargs=dict(net_arch=dict(pi=NET, vf=NET))),
         # learning_starts=0: every timed step trains, as ours do
@@ -37,17 +39,29 @@ def make_models() -> dict[str, object]:
     }
     for algo in (AC, CACLA, FAC, TOCLA):
         models[algo.__name__] = algo("MlpPolicy", ENV_ID, seed=0)
+    if autograd:
+        for algo in (AC, CACLA, FAC, TOCLA):
+            models[f"{algo.__name__} (autograd)"] = algo("MlpPolicy", ENV_ID, seed=0, policy_kwargs=dict(fast_updates=False))
     return models
+
+
+def _cpu() -> str:
+    try:
+        with open("/proc/cpuinfo") as f:
+            return next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
+    except (OSError, StopIteration):
+        return platform.processor()
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=2000, help="steps per timed learn() call")
     parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--autograd", action="store_true", help="also time each algorithm with fast_updates=False")
     parser.add_argument("--output", default=None, help="JSON file for the figures")
     args = parser.parse_args()
 
-    models = make_models()
+    models = make_models(args.autograd)
     for model in models.values():  # warm-up: first episode, allocator, Adam state
         model.learn(200)
     rates: dict[str, list[float]] = {name: [] for name in models}
@@ -58,13 +72,22 @@ def main() -> None:
             rates[name].append(args.steps / (time.perf_counter() - start))
     baseline = np.array(rates["A2C(n_steps=1)"])
     rows = []
-    print(f"{'algorithm':16s} {'steps/s':>9s} {'x A2C':>7s}")
+    print(f"{'algorithm':20s} {'steps/s':>9s} {'x A2C':>7s}")
     for name, values in rates.items():
         ratio = float(np.median(np.array(values) / baseline))
         rows.append(dict(algorithm=name, steps_per_second=float(np.median(values)), ratio_to_a2c=ratio, rounds=values))
-        print(f"{name:16s} {np.median(values):9.0f} {ratio:7.2f}")
+        print(f"{name:20s} {np.median(values):9.0f} {ratio:7.2f}")
     if args.output:
-        info = dict(machine=platform.machine(), python=platform.python_version(), torch=torch.__version__)
+        import numba
+
+        info = dict(
+            cpu=_cpu(),
+            machine=platform.machine(),
+            python=platform.python_version(),
+            torch=torch.__version__,
+            numba=numba.__version__,
+            threads=torch.get_num_threads(),
+        )
         with open(args.output, "w") as f:
             json.dump(dict(info=info, steps=args.steps, rounds=args.rounds, results=rows), f, indent=1)
 

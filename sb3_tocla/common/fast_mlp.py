@@ -38,6 +38,7 @@ _JIT = dict(cache=True, fastmath=_FASTMATH, error_model="numpy", nogil=True)
 ACTIVATIONS: dict[type[nn.Module], int] = {nn.ReLU: 0, nn.Tanh: 1}
 # output transforms
 _LINEAR, _TANH_BOX = 0, 1
+_NO_ROWS = np.zeros(0, dtype=np.int64)
 
 
 @numba.njit(cache=True, error_model="numpy", nogil=True)
@@ -47,6 +48,16 @@ def _all_finite(a):  # pragma: no cover - compiled
         if not np.isfinite(value):
             return False
     return True
+
+
+@numba.njit(inline="always", **_JIT)
+def _activate(z, hidden, activation):  # pragma: no cover - compiled
+    if hidden:
+        if activation == 1:
+            return np.tanh(z)
+        if z < 0.0:  # as torch's ReLU: NaN stays NaN
+            return np.float32(0.0)
+    return z
 
 
 @numba.njit(**_JIT)
@@ -65,20 +76,21 @@ def _forward(weights, biases, x, scale, offset, outs, activation):  # pragma: no
         h_in = outs[layer]
         out = outs[layer + 1]
         hidden = layer < n_layers - 1
-        for b in range(batch):
-            hb = h_in[b]
-            for i in range(n_out):
-                row = w[i]
-                s = np.float32(0.0)
-                for j in range(n_in):
-                    s += row[j] * hb[j]
-                z = s + bias[i]
-                if hidden:
-                    if activation == 1:
-                        z = np.tanh(z)
-                    elif z < 0.0:  # as torch's ReLU: NaN stays NaN
-                        z = np.float32(0.0)
-                out[b, i] = z
+        # rows outside, batch inside (two inputs per sweep): a weight row is read once for the batch
+        for i in range(n_out):
+            for b in range(0, batch, 2):
+                s0 = np.float32(0.0)
+                s1 = np.float32(0.0)
+                if b + 1 < batch:
+                    for j in range(n_in):
+                        s0 += w[i, j] * h_in[b, j]
+                        s1 += w[i, j] * h_in[b + 1, j]
+                else:
+                    for j in range(n_in):
+                        s0 += w[i, j] * h_in[b, j]
+                out[b, i] = _activate(s0 + bias[i], hidden, activation)
+                if b + 1 < batch:
+                    out[b + 1, i] = _activate(s1 + bias[i], hidden, activation)
 
 
 @numba.njit(**_JIT)
@@ -204,10 +216,15 @@ def _backward_adam(
 
 @numba.njit(**_JIT)
 def _train_value(
-    weights, biases, exp_avgs_w, exp_avg_sqs_w, exp_avgs_b, exp_avg_sqs_b, steps, outs, targets, activation,
-    lr, beta1, beta2, eps,
+    weights, biases, exp_avgs_w, exp_avg_sqs_w, exp_avgs_b, exp_avg_sqs_b, steps, source, rows, outs, targets,
+    activation, lr, beta1, beta2, eps,
 ):  # fmt: skip  # pragma: no cover - compiled
-    """One Adam step on 0.5 mean (target - V)^2 from a forward pass, returning V; no step if the loss is not finite."""
+    """
+    One Adam step on 0.5 mean (target - V)^2 from a forward pass (``outs``, or the ``rows`` of ``source``
+    copied into ``outs`` first), returning V; no step if the loss is not finite.
+    """
+    if rows.shape[0] > 0:
+        _gather(source, rows, outs)
     values = outs[-1][:, 0].copy()
     batch = values.shape[0]
     grad = np.empty((batch, 1), dtype=np.float32)
@@ -223,13 +240,15 @@ def _train_value(
 
 @numba.njit(**_JIT)
 def _train_mean(
-    weights, biases, exp_avgs_w, exp_avg_sqs_w, exp_avgs_b, exp_avg_sqs_b, steps, outs, actions, sample_weights,
-    denominator, low, half_range, activation, lr, beta1, beta2, eps,
+    weights, biases, exp_avgs_w, exp_avg_sqs_w, exp_avgs_b, exp_avg_sqs_b, steps, source, rows, outs, actions,
+    sample_weights, denominator, low, half_range, activation, lr, beta1, beta2, eps,
 ):  # fmt: skip  # pragma: no cover - compiled
     """
     One Adam step on sum_i w_i 0.5 ||mu_i - a_i||^2 / denominator, mu = low + (tanh(z) + 1) half_range, from a
-    forward pass; returns the loss before it (no step if it is not finite).
+    forward pass (as in ``_train_value``); returns the loss before it (no step if it is not finite).
     """
+    if rows.shape[0] > 0:
+        _gather(source, rows, outs)
     z = outs[-1]
     batch, n_out = z.shape
     grad = np.empty((batch, n_out), dtype=np.float32)
@@ -384,17 +403,19 @@ class FastMLP:
             buffers = pool[batch] = tuple(np.empty((batch, width), dtype=np.float32) for width in self.widths)
         return buffers
 
-    def _layer_outputs(self, x: np.ndarray, rows: np.ndarray | None) -> tuple[np.ndarray, ...]:
-        # the kept forward pass when it is still valid, else a new one
+    def _layer_outputs(self, x: np.ndarray, rows: np.ndarray | None) -> tuple:
+        # (source, rows, outs) for the kernels: rows of the kept forward pass when it is still
+        # valid (the kernel copies them), else a new forward pass and no rows
         if rows is not None and self._kept is not None:
-            outs = self._buffers(self._work, len(rows))
-            _gather(self._kept, np.asarray(rows, dtype=np.int64), outs)
+            source, outs = self._kept, self._buffers(self._work, len(rows))
+            rows = np.asarray(rows, dtype=np.int64)
         else:
             x = np.ascontiguousarray(x, dtype=np.float32)
-            outs = self._buffers(self._work, len(x))
+            source = outs = self._buffers(self._work, len(x))
             _forward(self._weights, self._biases, x, self.input_scale, self.input_offset, outs, self.activation)
+            rows = _NO_ROWS
         self._kept = None  # the step that follows changes the weights
-        return outs
+        return source, rows, outs
 
     def forward(self, x: np.ndarray, keep: bool = False) -> np.ndarray:
         """
@@ -424,8 +445,9 @@ class FastMLP:
         :return: V(x) before the step, float32, shape (batch,); no step is taken when the loss is not finite
         """
         state = self._state()
-        outs = self._layer_outputs(x, rows)
-        return _train_value(*state, outs, np.asarray(targets, dtype=np.float64), self.activation, *self._hyper())
+        return _train_value(
+            *state, *self._layer_outputs(x, rows), np.asarray(targets, dtype=np.float64), self.activation, *self._hyper()
+        )
 
     def train_mean(
         self, x: np.ndarray, actions: np.ndarray, weights: np.ndarray, denominator: int, rows: np.ndarray | None = None
@@ -441,9 +463,9 @@ class FastMLP:
         :return: the loss before the step; no step is taken when it is not finite
         """
         state = self._state()
-        outs = self._layer_outputs(x, rows)
+        layer_outputs = self._layer_outputs(x, rows)
         actions = np.ascontiguousarray(actions, dtype=np.float32)
         return _train_mean(
-            *state, outs, actions, np.asarray(weights, dtype=np.float64), float(denominator), self.low,
+            *state, *layer_outputs, actions, np.asarray(weights, dtype=np.float64), float(denominator), self.low,
             self.half_range, self.activation, *self._hyper(),
         )  # fmt: skip

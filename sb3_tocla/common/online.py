@@ -288,6 +288,11 @@ class OnlineActorCritic(BaseAlgorithm):
         if env_resets or self._return_estimators is None or len(self._return_estimators) != self.n_envs:
             self._return_estimators = [self._make_return_estimator() for _ in range(self.n_envs)]
             self._pending = [deque() for _ in range(self.n_envs)]
+        self._stds_column = self.exploration_stds.astype(np.float32)[:, None]
+        # constant learning rates are set once here, not at every step
+        self._scheduled_learning_rates = callable(self.actor_learning_rate) or callable(self.critic_learning_rate)
+        update_learning_rate(self.policy.actor_optimizer, self.actor_lr_schedule(self._current_progress_remaining))
+        update_learning_rate(self.policy.critic_optimizer, self.critic_lr_schedule(self._current_progress_remaining))
         self._action_low = self.action_space.low.astype(np.float32).ravel()
         self._action_high = self.action_space.high.astype(np.float32).ravel()
         # bound again at every learn(): a load or set_parameters replaces the optimisers' states
@@ -345,24 +350,31 @@ class OnlineActorCritic(BaseAlgorithm):
         n_envs = self.n_envs
         pending = self._pending
         self._update_current_progress_remaining(self.num_timesteps, self._total_timesteps)
-        update_learning_rate(policy.actor_optimizer, self.actor_lr_schedule(self._current_progress_remaining))
-        update_learning_rate(policy.critic_optimizer, self.critic_lr_schedule(self._current_progress_remaining))
+        if self._scheduled_learning_rates:
+            update_learning_rate(policy.actor_optimizer, self.actor_lr_schedule(self._current_progress_remaining))
+            update_learning_rate(policy.critic_optimizer, self.critic_lr_schedule(self._current_progress_remaining))
 
         # The first update of an env in this step, if any, is on its oldest waiting state (S_t when
         # none waits). mu and V of those states come from the same forward passes as mu(S_t) and
-        # V(S_{t+1}), with the same weights, and the compiled update reuses them.
+        # V(S_{t+1}), with the same weights, and the compiled update reuses them: actor_rows and
+        # critic_rows say where each env's oldest state is in those passes.
         obs = self._last_obs
         assert isinstance(obs, np.ndarray)
         heads = [pending[i][0][0] if pending[i] else obs[i : i + 1] for i in range(n_envs)]
+        actor_rows = np.arange(n_envs)
+        waiting = [i for i in range(n_envs) if pending[i]]
+        actor_rows[waiting] = np.arange(n_envs, n_envs + len(waiting))
+        critic_rows = np.arange(n_envs, 2 * n_envs)
 
         # A_t = clip(mu(S_t) + N(0, sigma^2), low, high)
-        mean_np, finite = self._actor_means(np.concatenate([obs, *heads]))
-        mean_np = mean_np[:n_envs]
+        means, finite = self._actor_means(np.concatenate([obs, *(heads[i] for i in waiting)]) if waiting else obs)
+        actions = means[:n_envs]
         if not finite:
-            raise DivergenceError(f"The actor diverged at step {self.num_timesteps + n_envs}: its output is {mean_np}.")
-        noise = self._noise_rng.standard_normal(mean_np.shape, dtype=np.float32)
-        noise *= self.exploration_stds[:, None].astype(np.float32)
-        actions = np.clip(mean_np + noise, self._action_low, self._action_high)
+            raise DivergenceError(f"The actor diverged at step {self.num_timesteps + n_envs}: its output is {actions}.")
+        noise = self._noise_rng.standard_normal(actions.shape, dtype=np.float32)
+        noise *= self._stds_column
+        actions += noise
+        np.minimum(np.maximum(actions, self._action_low, out=actions), self._action_high, out=actions)
 
         new_obs, rewards, dones, infos = self.env.step(actions.reshape((n_envs, *self.action_space.shape)))
         self.num_timesteps += n_envs
@@ -370,48 +382,58 @@ class OnlineActorCritic(BaseAlgorithm):
 
         # Bootstrap value of S_{t+1}: 0 if terminated, V(S_{t+1}) otherwise, also at a time-limit
         # truncation, where the VecEnv has already reset and S_{t+1} is the terminal observation.
-        terminated = dones.copy()
+        done_list = dones.tolist()
+        any_done = True in done_list
+        terminated = list(done_list)
         next_obs = new_obs
-        if dones.any():
+        if any_done:
             next_obs = new_obs.copy()
-            for i in np.flatnonzero(dones):
-                if infos[i].get("TimeLimit.truncated", False):
+            for i in range(n_envs):
+                if done_list[i] and infos[i].get("TimeLimit.truncated", False):
                     terminated[i] = False
                     next_obs[i] = infos[i]["terminal_observation"]
         next_values, finite = self._values(np.concatenate([next_obs, *heads]))
-        next_values = next_values[:n_envs]
         if not finite:
-            raise DivergenceError(f"The critic diverged at step {self.num_timesteps}: V(S') is {next_values}.")
+            raise DivergenceError(f"The critic diverged at step {self.num_timesteps}: V(S') is {next_values[:n_envs]}.")
 
         ready: list[list[tuple[np.ndarray, np.ndarray, float]]] = []
+        reward_list = rewards.tolist()
+        next_value_list = next_values.tolist()
         for i in range(n_envs):
             env_pending = pending[i]
             env_pending.append((obs[i : i + 1], actions[i : i + 1]))
             targets = self._return_estimators[i].step(
-                float(rewards[i]), float(next_values[i]), bool(terminated[i]), bool(dones[i] and not terminated[i])
+                reward_list[i], next_value_list[i], terminated[i], done_list[i] and not terminated[i]
             )
             ready.append([(*env_pending.popleft(), target) for _, target in targets])
 
         # Updates: one critic step (and actor step) per round, each round taking at most one ready
         # state per env, oldest first (an episode end flushes up to K states of an env). The first
-        # round's states are the heads above, rows n_envs + i of both forward passes.
+        # round's states are the heads above.
         for r in range(max(map(len, ready))):
             envs = [i for i in range(n_envs) if len(ready[i]) > r]
             samples = [ready[i][r] for i in envs]
+            if len(samples) == 1:
+                sample_obs, sample_actions = samples[0][0], samples[0][1]
+            else:
+                sample_obs = np.concatenate([s[0] for s in samples])
+                sample_actions = np.concatenate([s[1] for s in samples])
             self._train(
-                np.concatenate([s[0] for s in samples]) if len(samples) > 1 else samples[0][0],
-                np.concatenate([s[1] for s in samples]) if len(samples) > 1 else samples[0][1],
+                sample_obs,
+                sample_actions,
                 np.array([s[2] for s in samples]),
                 self.exploration_stds[envs],
-                np.add(envs, n_envs) if r == 0 else None,
+                (critic_rows[envs], actor_rows[envs]) if r == 0 else None,
             )
 
-        if dones.any():
-            for i in np.flatnonzero(dones):
-                self.exploration_stds[i] = max(self.exploration_std_min, self.exploration_stds[i] * self.exploration_decay)
-                self._episode_num += 1
-                if log_interval is not None and self._episode_num % log_interval == 0:
-                    self.dump_logs()
+        if any_done:
+            for i in range(n_envs):
+                if done_list[i]:
+                    self.exploration_stds[i] = max(self.exploration_std_min, self.exploration_stds[i] * self.exploration_decay)
+                    self._episode_num += 1
+                    if log_interval is not None and self._episode_num % log_interval == 0:
+                        self.dump_logs()
+            self._stds_column = self.exploration_stds.astype(np.float32)[:, None]
             policy.exploration_std = float(self.exploration_stds[0])
         self._last_obs = new_obs  # type: ignore[assignment]
         self._last_episode_starts = dones
@@ -445,7 +467,7 @@ class OnlineActorCritic(BaseAlgorithm):
         actions: np.ndarray,
         targets: np.ndarray,
         stds: np.ndarray,
-        kept_rows: np.ndarray | None = None,
+        kept_rows: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> None:
         """
         One critic step toward ``targets`` and the actor rule, on a batch of ready states.
@@ -454,16 +476,17 @@ class OnlineActorCritic(BaseAlgorithm):
         :param actions: the actions taken, float32, shape (m, act_dim)
         :param targets: the critic's targets, float64, shape (m,)
         :param stds: the sigma each action was drawn with, shape (m,)
-        :param kept_rows: the rows of these states in the forward passes the compiled networks kept
-            (when no step has been taken since), or None
+        :param kept_rows: the rows of these states in the forward passes the compiled critic and
+            actor kept (no step has been taken since), or None
         """
         if self._fast_critic is not None:
-            values = self._fast_critic.train_value(obs, targets, kept_rows)
+            values = self._fast_critic.train_value(obs, targets, None if kept_rows is None else kept_rows[0])
             advantages = targets - values.astype(np.float64)
         else:
             values_t = self.policy.value(self.policy.scale_observation(th.as_tensor(obs, device=self.device)))
             advantages = targets - values_t.detach().cpu().numpy().astype(np.float64)
-        critic_loss_value = 0.5 * float(np.mean(np.square(advantages)))
+        advantage_list = advantages.tolist()
+        critic_loss_value = 0.5 * sum(a * a for a in advantage_list) / len(advantage_list)
         if not math.isfinite(critic_loss_value):
             raise DivergenceError(
                 f"The critic diverged at step {self.num_timesteps}: its loss is {critic_loss_value}. "
@@ -475,14 +498,14 @@ class OnlineActorCritic(BaseAlgorithm):
             critic_loss.backward()
             self.policy.critic_optimizer.step()
 
-        self._kept_rows = kept_rows
+        self._kept_rows = None if kept_rows is None else kept_rows[1]
         self._train_actor(obs, actions, advantages, stds)
 
         self._n_updates += 1
         stats = self._stats
         stats["critic_loss"] += critic_loss_value * len(targets)
-        stats["td_error"] += float(advantages.sum())
-        stats["positive"] += int((advantages > 0).sum())
+        stats["td_error"] += sum(advantage_list)
+        stats["positive"] += sum(a > 0.0 for a in advantage_list)
         stats["samples"] += len(targets)
 
     def _actor_step(self, obs: np.ndarray, actions: np.ndarray, weights: np.ndarray) -> None:
