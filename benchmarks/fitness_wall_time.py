@@ -29,7 +29,7 @@ def evaluate(fitness: SB3Fitness, workers: int) -> tuple[float, float, list]:
 
         with _make_pool(workers) as pool:
             results = list(pool.map(fitness.run, [genome] * len(seeds), seeds))
-    return time.perf_counter() - start, fitness.combine(results), [len(r) for r in results]
+    return time.perf_counter() - start, fitness.combine(results), [len(r["returns"]) for r in results]
 
 
 def main() -> None:

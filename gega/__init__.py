@@ -6,7 +6,7 @@ numpy only: no torch, no Stable-Baselines3.
 from gega.checkpoint import CheckpointMismatchError
 from gega.core import GEGA, Candidate
 from gega.driver import Result, load_result, run
-from gega.fitness import FitnessByApproximation, run_seed
+from gega.fitness import FitnessByApproximation, Pruned, PruningError, run_seed
 from gega.genes import Gene
 
 __all__ = [
@@ -15,6 +15,8 @@ __all__ = [
     "CheckpointMismatchError",
     "FitnessByApproximation",
     "Gene",
+    "Pruned",
+    "PruningError",
     "Result",
     "load_result",
     "run",

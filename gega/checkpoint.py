@@ -1,8 +1,12 @@
 """The checkpoint: an append-only JSON-lines log, each line flushed and fsynced as it is written.
 
 Line 1 is the header: the GA's settings and the number of repeats. Then, in the order they finish,
-one ``run`` line per finished run (its result or error, seed and wall time) and one ``fitness`` line
-per candidate once its runs are combined. A kill in the middle of a write leaves at most one partial
+one ``run`` line per finished run (its result or error, seed, wall time, the genome, the ``stop_at``
+it was given and whether it was ``pruned``: stopped early, its result partial) and one ``fitness``
+line per candidate once its runs are combined (the fitness, or a bound when ``pruned``). A genome
+whose true fitness is asked for after it was pruned gets new ``run`` and ``fitness`` lines, which
+supersede the pruned ones; a ``pruning_off`` line records that pruning was found not to be exact
+for this study (it stays off on resume). A kill in the middle of a write leaves at most one partial
 last line, which :func:`read` drops (and :class:`Checkpoint` cuts off before appending).
 """
 

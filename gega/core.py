@@ -4,6 +4,14 @@ No processes, files or clocks here: :meth:`GEGA.ask` hands out the genomes to ev
 :meth:`GEGA.tell` takes their fitness. A driver (:func:`gega.run`) owns the executor, the checkpoint
 and the progress bar. Given its seed and the fitness values it is told, the core's trajectory is
 fully determined, which is what makes a run resumable by replaying its finished evaluations.
+
+Pruning: every child carries ``stop_at``, the fitness it must beat to be accepted as known when it
+is bred. A child may be told a bound instead of its fitness (``tell(..., pruned=True)``): a value no
+better than ``stop_at`` that its true fitness is no better than. Such a child is rejected, as it
+would be with its true fitness, since the slots of its parents only get better before it is applied.
+When the memory would reuse a pruned genome's bound for a decision the bound does not settle, the
+core asks for that genome again (``ask`` returns it with ``pruned`` still True) to be told its true
+fitness. So the population, the decisions and the statistics are those of the unpruned run.
 """
 
 from __future__ import annotations
@@ -30,7 +38,14 @@ class Candidate:
     :param values: the gene values, in the order of the genes
     :param parents: the population slots of its two parents (children only)
     :param reused_from: the index of the past candidate whose fitness it reuses (memory), or None
-    :param fitness: its fitness once known
+    :param fitness: its fitness once known (a bound when ``pruned``)
+    :param stop_at: the fitness it must beat to be accepted, as known when it was bred: its worse
+        parent's (None for the initial population, or when that is not finite). Its evaluation may
+        stop once its fitness is proven no better than this
+    :param pruned: whether ``fitness`` is only a bound, no better than ``stop_at``, that its true
+        fitness is no better than
+    :param accepted: whether it took its worse parent's slot (None until it is applied, and for
+        the initial population)
     """
 
     index: int
@@ -39,6 +54,9 @@ class Candidate:
     parents: tuple[int, int] | None = None
     reused_from: int | None = None
     fitness: float | None = None
+    stop_at: float | None = None
+    pruned: bool = False
+    accepted: bool | None = None
 
     @property
     def evaluated(self) -> bool:
@@ -59,7 +77,8 @@ class GEGA:
     parents are chosen by tournaments, a child is bred by uniform crossover and mutation, evaluated
     (unless the memory finds a past genome within tolerance) and, if it is better than the worse
     parent, takes that parent's place. With ``batch`` > 1, that many children are bred from the same
-    population and evaluated together, then applied in order, one generation each.
+    population and evaluated together, then applied in order, one generation each. A child may be
+    told a bound instead of its fitness (pruning: see the module's docstring and docs/gega.md).
 
     :param genes: the genes, one per hyper-parameter
     :param population_size: P, >= 2 and > ``tournament_size`` is not required, but >= it
@@ -114,8 +133,11 @@ class GEGA:
         self.termination_generations = termination_generations
         self.batch = batch
         self.seed = int(np.random.SeedSequence().entropy % 2**63) if seed is None else int(seed)
-        self._rng = np.random.default_rng(self.seed)
+        self.reset()
 
+    def reset(self) -> None:
+        """Forget every candidate and fitness: back to the state of a new GA with the same settings and seed."""
+        self._rng = np.random.default_rng(self.seed)
         self.candidates: list[Candidate] = []
         self.population: list[Candidate] = []  # one Candidate per slot
         self.generation = 0  # generations applied so far
@@ -123,6 +145,8 @@ class GEGA:
         self.stop_reason: str | None = None
         self._round: _Round | None = None
         self._since_improvement = 0
+        self._requests: list[Candidate] = []  # pruned candidates whose true fitness the round needs, not handed out yet
+        self._completing: set[int] = set()  # those handed out, not told yet
 
     # ---- settings ----------------------------------------------------------------------------------
 
@@ -158,6 +182,11 @@ class GEGA:
         """Whether fitness ``a`` is strictly better than ``b``."""
         return a < b if self.minimise else a > b
 
+    def _worse_slot(self, parents: tuple[int, int]) -> int:
+        """The slot of the worse parent (the second on a tie): the one a child replaces."""
+        first, second = parents
+        return first if self.is_better(self.population[second].fitness, self.population[first].fitness) else second  # type: ignore[arg-type]
+
     def _best_slot(self, slots: Sequence[int]) -> int:
         best = slots[0]
         for slot in slots[1:]:
@@ -185,9 +214,15 @@ class GEGA:
         """
         The candidates to evaluate now: the initial population first, then a round of ``batch``
         children. Children the memory skips are not returned (their fitness is already known).
+        A candidate returned with ``pruned`` True is a past one whose true fitness the round needs
+        (the memory reuses it for a decision its bound does not settle): evaluate it in full.
         Returns [] while candidates handed out earlier wait for their fitness, and when done.
         """
-        if self.done or any(c.fitness is None for c in self.candidates):
+        if self.done:
+            return []
+        if self._requests:
+            return self._hand_out_requests()
+        if self._completing or any(c.fitness is None for c in self.candidates):
             return []
         if not self.population:
             if self.candidates:  # the initial population was told: it becomes the population
@@ -201,20 +236,37 @@ class GEGA:
             self._round.children.append(self._breed())
         to_evaluate = [c for c in self._round.children if c.evaluated]
         self._complete_round_if_ready()
-        return to_evaluate
+        return to_evaluate + self._hand_out_requests()
 
-    def tell(self, index: int, fitness: float) -> None:
+    def _hand_out_requests(self) -> list[Candidate]:
+        requests, self._requests = self._requests, []
+        return requests
+
+    def tell(self, index: int, fitness: float, pruned: bool = False) -> None:
         """
         Give the fitness of a candidate handed out by :meth:`ask`.
 
         :param index: the candidate's ``index``
-        :param fitness: its fitness (NaN counts as the worst)
+        :param fitness: its fitness (NaN counts as the worst), or a bound when ``pruned``
+        :param pruned: ``fitness`` is a bound that the true fitness is no better than, and that is
+            itself no better than the candidate's ``stop_at`` (not for a candidate asked again
+            with ``pruned`` True: that one needs its true fitness)
         """
         candidate = self.candidates[index]
-        if candidate.fitness is not None:
-            raise ValueError(f"candidate {index} already has a fitness")
         fitness = float(fitness)
+        if index in self._completing:
+            if pruned:
+                raise ValueError(f"candidate {index} was asked for its true fitness, not a bound")
+            self._completing.discard(index)
+        elif candidate.fitness is not None:
+            raise ValueError(f"candidate {index} already has a fitness")
+        if pruned and (candidate.stop_at is None or math.isnan(fitness) or self.is_better(fitness, candidate.stop_at)):
+            raise ValueError(
+                f"candidate {index}: a pruned fitness must be a bound no better than its stop_at "
+                f"({candidate.stop_at!r}), got {fitness!r}"
+            )
         candidate.fitness = self.worst_fitness if math.isnan(fitness) else fitness
+        candidate.pruned = pruned
         if not self.population and all(c.fitness is not None for c in self.candidates):
             self.population = list(self.candidates)
             self._record_generation(improved=True)
@@ -245,7 +297,11 @@ class GEGA:
             if not (np.array_equal(child, a) or np.array_equal(child, b)):
                 break
         generation = self.generation + len(self._round.children) + 1 if self._round else self.generation + 1
+        # the worse parent's fitness now: children applied before this one in the round can only
+        # make the slots better, so beating it is necessary whenever this child is applied
+        stop_at = float(self.population[self._worse_slot((first, second))].fitness)  # type: ignore[arg-type]
         candidate = Candidate(len(self.candidates), generation, child, parents=(first, second))
+        candidate.stop_at = stop_at if math.isfinite(stop_at) else None
         candidate.reused_from = self._remembered(child)
         self.candidates.append(candidate)
         return candidate
@@ -260,15 +316,32 @@ class GEGA:
 
     # ---- replacement and termination ---------------------------------------------------------------
 
+    def _settles(self, bound: float, stop_at: float | None) -> bool:
+        """Whether a genome whose fitness is no better than ``bound`` surely fails to beat ``stop_at``."""
+        return stop_at is not None and not self.is_better(bound, stop_at)
+
     def _complete_round_if_ready(self) -> None:
         round_ = self._round
-        if round_ is None:
+        if round_ is None or self._completing or any(c.fitness is None for c in round_.children if c.evaluated):
             return
         for child in round_.children:
-            if child.reused_from is not None and child.fitness is None:
-                child.fitness = self.candidates[child.reused_from].fitness
-        if any(c.fitness is None for c in round_.children):
+            source = self.candidates[child.reused_from] if child.reused_from is not None else None
+            # a bound that does not settle this decision: the unpruned run would reuse the true
+            # fitness here, which may decide otherwise, so ask for it
+            if (
+                source is not None
+                and source.pruned
+                and source.index not in self._completing
+                and not self._settles(source.fitness, child.stop_at)  # type: ignore[arg-type]
+            ):
+                self._completing.add(source.index)
+                self._requests.append(source)
+        if self._completing:
             return
+        for child in round_.children:
+            if child.reused_from is not None:
+                source = self.candidates[child.reused_from]
+                child.fitness, child.pruned = source.fitness, source.pruned
         self._round = None
         for child in round_.children:
             if self.done:
@@ -279,11 +352,11 @@ class GEGA:
         assert child.parents is not None and child.fitness is not None
         self.generation += 1
         best_before = self.best.fitness
-        worse = child.parents[1]
-        if self.is_better(self.population[child.parents[1]].fitness, self.population[child.parents[0]].fitness):  # type: ignore[arg-type]
-            worse = child.parents[0]
+        worse = self._worse_slot(child.parents)
         # elitist replacement: the child takes the worse parent's slot only if it is better than it
-        if self.is_better(child.fitness, self.population[worse].fitness):  # type: ignore[arg-type]
+        # (a pruned child never is: its bound is no better than stop_at, which the slot's fitness is no worse than)
+        child.accepted = self.is_better(child.fitness, self.population[worse].fitness)  # type: ignore[arg-type]
+        if child.accepted:
             self.population[worse] = child
         self._record_generation(improved=self.is_better(self.best.fitness, best_before))  # type: ignore[arg-type]
         if self.generation >= self.generations:

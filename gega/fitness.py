@@ -3,11 +3,33 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-__all__ = ["FitnessByApproximation", "as_fitness", "run_seed"]
+__all__ = ["FitnessByApproximation", "Pruned", "PruningError", "as_fitness", "run_seed"]
+
+
+@dataclass(frozen=True)
+class Pruned:
+    """
+    What a run of a prunable fitness returns when it stopped early: its partial result, which
+    already proves that the genome's fitness is no better than the ``stop_at`` it was given.
+
+    :param result: the partial result (JSON-serialisable, like a whole run's result)
+    """
+
+    result: Any
+
+
+class PruningError(RuntimeError):
+    """
+    Pruning is not exact for this study: a run given ``stop_at`` found that the assumption its
+    bound rests on does not hold (for Equ. 16: an episode's return above B), or a fitness reported a
+    bound better than its ``stop_at``. :func:`gega.run` then stops pruning and replays the study
+    without it, so that the result is still the one an unpruned study gives.
+    """
 
 
 class FitnessByApproximation:
@@ -16,14 +38,32 @@ class FitnessByApproximation:
     "fitness by approximation", Equ. 16). The driver submits each run as its own task, so the runs
     of a child go in parallel.
 
-    :param run: ``run(genome, seed) -> result``, one run; picklable for process pools, and its result
-        JSON-serialisable (numbers, lists, dicts; numpy arrays are converted) for the checkpoint
+    A prunable fitness (``prunable=True``) lets the driver stop runs whose genome can no longer
+    matter: its runs accept a keyword ``stop_at``, a fitness value (the one the child must beat to be
+    accepted). A run may stop as soon as its own partial result proves, whatever the other runs
+    return, that the combined fitness will be no better than ``stop_at`` (>= it when minimising); it
+    then returns :class:`Pruned` (its partial result). A run that does not stop must return exactly
+    what it returns without ``stop_at``. ``combine`` then receives the :class:`Pruned` results as they
+    are and returns a bound: a value the true fitness is no better than, itself no better than
+    ``stop_at``. See docs/gega.md, "Pruning".
+
+    :param run: ``run(genome, seed) -> result``, one run (``run(genome, seed, stop_at=None)`` when
+        ``prunable``); picklable for process pools, and its result JSON-serialisable (numbers, lists,
+        dicts; numpy arrays are converted) for the checkpoint
     :param combine: ``combine(results) -> fitness``, from the list of the ``repeats`` results in
-        repeat order
+        repeat order (with :class:`Pruned` among them: a bound, as above)
     :param repeats: the number of runs, >= 1
+    :param prunable: whether ``run`` takes ``stop_at`` and ``combine`` handles :class:`Pruned`
+        results as described above
     """
 
-    def __init__(self, run: Callable[[dict[str, float], int], Any], combine: Callable[[list], float], repeats: int = 2):
+    def __init__(
+        self,
+        run: Callable[..., Any],
+        combine: Callable[[list], float],
+        repeats: int = 2,
+        prunable: bool = False,
+    ) -> None:
         if not isinstance(repeats, int) or repeats < 1:
             raise ValueError(f"repeats must be an integer >= 1, got {repeats!r}")
         if not callable(run) or not callable(combine):
@@ -31,6 +71,7 @@ class FitnessByApproximation:
         self.run = run
         self.combine = combine
         self.repeats = repeats
+        self.prunable = bool(prunable)
 
 
 class _Single:

@@ -5,7 +5,7 @@ import time
 
 import numpy as np
 
-from gega import FitnessByApproximation, Gene
+from gega import FitnessByApproximation, Gene, Pruned, PruningError
 
 
 def rosenbrock(genome: dict) -> float:
@@ -53,6 +53,70 @@ def dying(genome: dict) -> float:
     if genome["x0"] > 0.8:
         os._exit(3)  # the worker process dies
     return rosenbrock(genome)
+
+
+# A prunable fitness shaped like Equ. 16 with B = 0: each "learning run" has CURVE_EPISODES episodes
+# whose returns (<= 0) approach 0 at a rate set by the genome, plus seeded noise. The returns are
+# multiples of 1/64 and small, so every sum below is exact in floating point.
+CURVE_EPISODES = 30
+CURVE_REPEATS = 2
+
+
+def curve_returns(genome: dict, seed: int) -> list[float]:
+    rng = np.random.default_rng(seed)
+    level = rosenbrock(genome)
+    costs = level * 0.85 ** np.arange(CURVE_EPISODES) + np.abs(rng.normal(0.0, 1.0, CURVE_EPISODES))
+    return (-np.round(costs * 64) / 64).tolist()
+
+
+def curve_run(genome: dict, seed: int, stop_at: float | None = None, returns=curve_returns):
+    """One run; given stop_at, it stops once its own partial sum proves the fitness >= stop_at."""
+    curve = returns(genome, seed)
+    for e in range(1, CURVE_EPISODES + 1):
+        if stop_at is not None and max(curve[:e]) > 0.0:
+            raise PruningError(f"a return above B = 0: {max(curve[:e])}")
+        if stop_at is not None and e < CURVE_EPISODES and -sum(curve[:e]) / CURVE_REPEATS >= stop_at:
+            return Pruned(curve[:e])
+    return curve
+
+
+def curve_fitness(results: list) -> float:
+    """Equ. 16 with B = 0; with runs cut short, the bound (1/n) sum_i sum_{e <= k_i} (B - R_ie)."""
+    if any(isinstance(r, Pruned) for r in results):
+        return -sum(sum(r.result if isinstance(r, Pruned) else r) for r in results) / CURVE_REPEATS
+    return float(np.abs(np.mean(results, axis=0)).sum())
+
+
+def overshooting_returns(genome: dict, seed: int) -> list[float]:
+    """Like curve_returns, but good genomes return more than B = 0 in their last episode."""
+    curve = curve_returns(genome, seed)
+    if rosenbrock(genome) < 2.0:
+        curve[-1] = 0.5
+    return curve
+
+
+def overshooting_run(genome: dict, seed: int, stop_at: float | None = None):
+    return curve_run(genome, seed, stop_at, returns=overshooting_returns)
+
+
+def curve_genes(tolerance: float = 0.0) -> list[Gene]:
+    return [
+        Gene(f"x{i}", -2.0, 2.0, mutation="gaussian", sigma=0.4, mutation_probability=1 / 3, tolerance=tolerance)
+        for i in range(3)
+    ]
+
+
+def curve_study(
+    prune=True, workers=1, checkpoint=None, resume=False, run=curve_run, tolerance=0.0, seed=3, generations=40, batch=1, tour=4
+):
+    """A GA study on the prunable curve fitness; a coarse ``tolerance`` makes the memory reuse pruned genomes."""
+    import gega
+
+    ga = gega.GEGA(
+        curve_genes(tolerance), population_size=6, generations=generations, tournament_size=tour, batch=batch, seed=seed
+    )
+    fitness = FitnessByApproximation(run, curve_fitness, repeats=CURVE_REPEATS, prunable=True)
+    return gega.run(ga, fitness, workers=workers, checkpoint=checkpoint, resume=resume, prune=prune, verbose=0)
 
 
 def study(checkpoint=None, resume=False, workers=1, executor=None, seed=11, generations=30, batch=1, run=noisy_run):

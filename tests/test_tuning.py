@@ -13,7 +13,7 @@ from stable_baselines3 import PPO
 
 import gega
 from sb3_tocla import TOCLA
-from sb3_tocla.tuning import SB3Fitness, area_to_best, paper_genes
+from sb3_tocla.tuning import SB3Fitness, area_lower_bound, area_to_best, paper_genes
 from sb3_tocla.tuning import sb3_fitness as sb3_fitness_module
 from sb3_tocla.tuning.cli import main
 
@@ -45,6 +45,28 @@ def test_area_to_best_against_brute_force():
     assert np.mean([sum(abs(100.0 - r) for r in run) for run in runs]) >= area_to_best(runs)
 
 
+def test_area_lower_bound_never_exceeds_area_to_best():
+    """Beginnings of runs bound the whole fitness from below, in floating point too (returns <= B)."""
+    rng = np.random.default_rng(0)
+    for trial in range(3000):
+        n, episodes = rng.integers(1, 4), rng.integers(1, 40)
+        best = [100.0, 0.0, -7.3, 1e6][trial % 4]
+        scale = [1e-9, 1e-3, 1.0, 1e3, 1e7][rng.integers(5)]
+        # some episodes exactly at B, others just under it, or far below
+        costs = np.where(rng.random((n, episodes)) < 0.3, 0.0, np.abs(rng.normal(0, scale, (n, episodes))))
+        runs = (best - costs).tolist()
+        full = area_to_best(runs, best)
+        lengths = rng.integers(0, episodes + 1, size=n)
+        bound = area_lower_bound([run[:k] for run, k in zip(runs, lengths, strict=True)], n, episodes, best)
+        assert bound <= area_lower_bound(runs, n, episodes, best) <= full
+    # the margin is tiny: the bound of whole runs is the fitness to about 1e-9
+    runs = [[-50.0, 20.0, 99.0], [-10.0, 0.0, 100.0]]
+    assert area_lower_bound(runs, 2, 3, 100.0) == pytest.approx(area_to_best(runs), rel=1e-8)
+    assert area_lower_bound([runs[0][:1]], 2, 3, 100.0) == pytest.approx(150.0 / 2, rel=1e-8)
+    with pytest.raises(ValueError, match="not an upper bound"):
+        area_lower_bound([[100.5]], 1, 1, 100.0)
+
+
 @pytest.mark.parametrize(
     "runs, match", [([[1.0, 2.0], [1.0]], "same number of episodes"), ([], "runs is empty"), ([[], []], "no episodes")]
 )
@@ -60,10 +82,43 @@ def test_area_to_best_refuses(runs, match):
 def test_run_trains_exactly_the_episodes(algo):
     fitness = SB3Fitness(algo, ENV_ID, dict(policy_kwargs=TINY_NET), episodes=3, env_kwargs=dict(max_steps=7))
     genome = dict(actor_learning_rate=1e-3, critic_learning_rate=1e-3, td_lambda=0.5)
-    returns = fitness.run(genome, seed=3)
-    assert len(returns) == 3 and all(isinstance(r, float) for r in returns)
-    assert returns == fitness.run(genome, seed=3)
-    assert returns != fitness.run(genome, seed=4)
+    result = fitness.run(genome, seed=3)
+    returns = result["returns"]
+    assert len(returns) == 3 and all(isinstance(r, float) for r in returns) and result["steps"] == 3 * 7
+    assert result == fitness.run(genome, seed=3)
+    assert returns != fitness.run(genome, seed=4)["returns"]
+
+
+def test_run_stops_once_its_bound_passes_stop_at():
+    """Given stop_at, a run ends after the first episode whose partial sum proves the fitness >= stop_at."""
+    fitness = SB3Fitness("TOCLA", ENV_ID, dict(policy_kwargs=TINY_NET), episodes=6, best=0.0, env_kwargs=dict(max_steps=7))
+    genome = dict(actor_learning_rate=1e-3, critic_learning_rate=1e-3, td_lambda=0.5)
+    full = fitness.run(genome, seed=3)
+    returns = full["returns"]
+    assert len(returns) == 6 and full["steps"] == 42 and max(returns) <= 0.0
+    stop_at = fitness.lower_bound([returns[:2]])
+    assert fitness.lower_bound([returns[:1]]) < stop_at
+    pruned = fitness.run(genome, seed=3, stop_at=stop_at)
+    assert isinstance(pruned, gega.Pruned)
+    # the same episodes as the full run, up to the second one: 14 steps learned instead of 42
+    assert pruned.result == dict(returns=returns[:2], steps=14)
+    # the bound of the pruned evaluation: >= stop_at, <= the true fitness
+    other = fitness.run(genome, seed=4)
+    assert stop_at <= fitness.combine([pruned, other]) <= fitness.combine([full, other])
+    # a stop_at it never reaches: the whole run, as without it
+    assert fitness.run(genome, seed=3, stop_at=fitness.lower_bound([returns]) + 1.0) == full
+
+
+def test_run_with_a_return_above_best_raises_only_when_pruning():
+    genome = dict(actor_learning_rate=1e-3, critic_learning_rate=1e-3, td_lambda=0.5)
+    kwargs = dict(fixed_kwargs=dict(policy_kwargs=TINY_NET), episodes=3, env_kwargs=dict(max_steps=7))
+    returns = SB3Fitness("TOCLA", ENV_ID, **kwargs).run(genome, seed=3)["returns"]
+    fitness = SB3Fitness("TOCLA", ENV_ID, best=min(returns) - 0.01, **kwargs)  # B below every return
+    assert fitness.run(genome, seed=3)["returns"] == returns
+    with pytest.raises(gega.PruningError, match="not an upper bound"):
+        fitness.run(genome, seed=3, stop_at=math.inf)
+    with pytest.raises(gega.PruningError, match="not an upper bound"):
+        fitness.combine([gega.Pruned(dict(returns=returns[:1], steps=7)), dict(returns=returns, steps=21)])
 
 
 def test_run_restores_torch_threads():
@@ -82,6 +137,24 @@ def test_spawned_workers_reproduce_the_fitness():
     first = result.evaluations[0]
     assert first["errors"] == []
     assert first["fitness"] == fitness.combine([fitness.run(first["genome"], first["seeds"][0])])
+
+
+def test_pruned_study_on_tocla_is_the_unpruned_one():
+    # one run per genome: a child's run stops as soon as its own returns put it behind its worse parent
+    fitness = SB3Fitness(
+        "TOCLA", ENV_ID, dict(policy_kwargs=TINY_NET), episodes=6, repeats=1, best=0.0, env_kwargs=dict(max_steps=7)
+    )
+
+    def study(prune):
+        ga = gega.GEGA(paper_genes("TOCLA"), population_size=4, generations=6, tournament_size=2, seed=1)
+        return gega.run(ga, fitness.as_fitness(), prune=prune, verbose=0)
+
+    full, pruned = study(prune=False), study(prune=True)
+    assert pruned.n_pruned >= 2
+    assert [e["accepted"] for e in pruned.evaluations] == [e["accepted"] for e in full.evaluations]
+    assert pruned.generations == full.generations and pruned.population == full.population
+    steps = [sum(r["steps"] for e in result.evaluations for r in e["results"]) for result in (full, pruned)]
+    assert steps[1] < steps[0] == 10 * 6 * 7
 
 
 # ---- short real studies --------------------------------------------------------------------------

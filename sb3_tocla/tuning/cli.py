@@ -7,7 +7,8 @@ The command line of a GEGA hyper-parameter study on an SB3 algorithm (the paper,
 (every finished run, as it finishes, under a header that records the GA's settings and what the
 fitness is: algorithm, env, episodes, ...) and, at the end, ``result.json``. Run it again with
 ``--resume`` to continue a study that was stopped, without re-running what finished; a resume with
-other settings is refused.
+other settings is refused. Learning runs of children that can no longer be accepted stop early
+(exact pruning, docs/gega.md); ``--no-prune`` runs them all to their end, with the same result.
 """
 
 from __future__ import annotations
@@ -65,6 +66,11 @@ def build_parser() -> argparse.ArgumentParser:
         help='constructor arguments of every model, as JSON, e.g. \'{"policy_kwargs": {"net_arch": [64, 64]}}\'',
     )
     parser.add_argument("--env-kwargs", type=_json_object, default={}, help="keyword arguments of gymnasium.make, as JSON")
+    parser.add_argument(
+        "--no-prune",
+        action="store_true",
+        help="run every learning run to its end (default: stop those of children that can no longer be accepted)",
+    )
     parser.add_argument("--verbose", type=int, default=1, help="0 silent, 1 a progress bar")
     return parser
 
@@ -122,13 +128,17 @@ def main(argv: Sequence[str] | None = None) -> int:
             workers=args.workers,
             checkpoint=output / "checkpoint.jsonl",
             resume=args.resume,
+            prune=not args.no_prune,
             verbose=args.verbose,
             metadata=metadata,
         )
     except (FileExistsError, gega.CheckpointMismatchError) as error:
         parser.error(str(error))
     result.save(output / "result.json")
-    print(f"best fitness: {result.best_fitness:.6g} ({result.n_evaluated} genomes evaluated, stop: {result.stop_reason})")
+    print(
+        f"best fitness: {result.best_fitness:.6g} ({result.n_evaluated} genomes evaluated, {result.n_pruned} of them pruned, "
+        f"stop: {result.stop_reason})"
+    )
     print(f"best genome: {json.dumps(result.best_genome)}")
     print(f"result: {output / 'result.json'}")
     return 0
