@@ -289,6 +289,8 @@ class OnlineActorCritic(BaseAlgorithm):
             self._return_estimators = [self._make_return_estimator() for _ in range(self.n_envs)]
             self._pending = [deque() for _ in range(self.n_envs)]
         self._stds_column = self.exploration_stds.astype(np.float32)[:, None]
+        self._env_rows = np.arange(self.n_envs)
+        self._critic_rows = self._env_rows + self.n_envs
         # constant learning rates are set once here, not at every step
         self._scheduled_learning_rates = callable(self.actor_learning_rate) or callable(self.critic_learning_rate)
         update_learning_rate(self.policy.actor_optimizer, self.actor_lr_schedule(self._current_progress_remaining))
@@ -361,10 +363,12 @@ class OnlineActorCritic(BaseAlgorithm):
         obs = self._last_obs
         assert isinstance(obs, np.ndarray)
         heads = [pending[i][0][0] if pending[i] else obs[i : i + 1] for i in range(n_envs)]
-        actor_rows = np.arange(n_envs)
         waiting = [i for i in range(n_envs) if pending[i]]
-        actor_rows[waiting] = np.arange(n_envs, n_envs + len(waiting))
-        critic_rows = np.arange(n_envs, 2 * n_envs)
+        actor_rows = self._env_rows
+        if waiting:
+            actor_rows = actor_rows.copy()
+            actor_rows[waiting] = np.arange(n_envs, n_envs + len(waiting))
+        critic_rows = self._critic_rows
 
         # A_t = clip(mu(S_t) + N(0, sigma^2), low, high)
         means, finite = self._actor_means(np.concatenate([obs, *(heads[i] for i in waiting)]) if waiting else obs)
@@ -411,6 +415,11 @@ class OnlineActorCritic(BaseAlgorithm):
         # state per env, oldest first (an episode end flushes up to K states of an env). The first
         # round's states are the heads above.
         for r in range(max(map(len, ready))):
+            if n_envs == 1:
+                sample_obs, sample_actions, target = ready[0][r]
+                kept = (critic_rows, actor_rows) if r == 0 else None
+                self._train(sample_obs, sample_actions, np.array([target]), self.exploration_stds, kept)
+                continue
             envs = [i for i in range(n_envs) if len(ready[i]) > r]
             samples = [ready[i][r] for i in envs]
             if len(samples) == 1:
@@ -521,16 +530,17 @@ class OnlineActorCritic(BaseAlgorithm):
         if active.size == 0:
             return
         kept_rows, self._kept_rows = self._kept_rows, None  # only the first step of a round can reuse them
-        if active.size < len(weights):
-            obs, actions = obs[active], actions[active]
+        n_samples = len(weights)
+        if active.size < n_samples:
+            obs, actions, weights = obs[active], actions[active], weights[active]
             kept_rows = None if kept_rows is None else kept_rows[active]
         if self._fast_actor is not None:
-            actor_loss_value = self._fast_actor.train_mean(obs, actions, weights[active], len(weights), kept_rows)
+            actor_loss_value = self._fast_actor.train_mean(obs, actions, weights, n_samples, kept_rows)
         else:
-            weights_t = th.as_tensor(weights[active], device=self.device, dtype=th.float32)
+            weights_t = th.as_tensor(weights, device=self.device, dtype=th.float32)
             mean = self.policy.actor_mean(self.policy.scale_observation(th.as_tensor(obs, device=self.device)))
             actions_t = th.as_tensor(actions, device=self.device, dtype=th.float32)
-            actor_loss = (weights_t * 0.5 * (mean - actions_t).square().sum(dim=1)).sum() / len(weights)
+            actor_loss = (weights_t * 0.5 * (mean - actions_t).square().sum(dim=1)).sum() / n_samples
             actor_loss_value = float(actor_loss.detach())
         if not math.isfinite(actor_loss_value):
             raise DivergenceError(
