@@ -1,10 +1,12 @@
 """Wall time of one GEGA fitness evaluation of TOCLA (n learning runs of E episodes), with 1 and 2 workers.
 
-Both measurements evaluate the same genome (the paper's Table III values) with the same seeds, through
+Every measurement evaluates the same genome (the paper's Table III values) with the same seeds, through
 ``gega.run``'s own machinery: the n runs in this process one after the other (``workers=1``), then as
-separate tasks of a 2-process pool (``workers=2``).
+separate tasks of a 2-process pool (``workers=2``). ``--autograd`` adds the same evaluation with
+``fast_updates=False`` (autograd and ``torch.optim.Adam``, the path before the compiled updates),
+with 2 workers, in the same script.
 
-    python benchmarks/fitness_wall_time.py --episodes 150 --repeats 2
+    python benchmarks/fitness_wall_time.py --episodes 150 --repeats 2 --autograd
 """
 
 from __future__ import annotations
@@ -36,15 +38,28 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--episodes", type=int, default=150)
     parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--autograd", action="store_true", help="also time fast_updates=False with 2 workers")
     parser.add_argument("--output", default=None)
     args = parser.parse_args()
     fitness = SB3Fitness("TOCLA", "MountainCarContinuous-v0", episodes=args.episodes, repeats=args.repeats)
     rows = {}
     for workers in (1, 2):
         seconds, value, lengths = evaluate(fitness, workers)
-        rows[workers] = dict(seconds=seconds, fitness=value, episodes=lengths)
+        rows[str(workers)] = dict(seconds=seconds, fitness=value, episodes=lengths)
         print(f"{workers} worker(s): {seconds:7.1f} s, fitness {value:.1f}", flush=True)
-    print(f"speed-up with 2 workers: {rows[1]['seconds'] / rows[2]['seconds']:.2f}x")
+    print(f"speed-up with 2 workers: {rows['1']['seconds'] / rows['2']['seconds']:.2f}x")
+    if args.autograd:
+        autograd = SB3Fitness(
+            "TOCLA",
+            "MountainCarContinuous-v0",
+            fixed_kwargs=dict(policy_kwargs=dict(fast_updates=False)),
+            episodes=args.episodes,
+            repeats=args.repeats,
+        )
+        seconds, value, lengths = evaluate(autograd, 2)
+        rows["2 (autograd)"] = dict(seconds=seconds, fitness=value, episodes=lengths)
+        print(f"2 workers, autograd: {seconds:7.1f} s, fitness {value:.1f}", flush=True)
+        print(f"compiled vs autograd, 2 workers: {seconds / rows['2']['seconds']:.2f}x")
     if args.output:
         with open(args.output, "w") as f:
             json.dump(dict(episodes=args.episodes, repeats=args.repeats, results=rows), f, indent=1)
