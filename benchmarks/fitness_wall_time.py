@@ -19,7 +19,7 @@ import gega
 from sb3_tocla.tuning import SB3Fitness
 
 
-def evaluate(fitness: SB3Fitness, workers: int) -> tuple[float, float, list]:
+def evaluate(fitness: SB3Fitness, workers: int) -> tuple[float, float, list[dict]]:
     genome = {"actor_learning_rate": 2.59986294e-3, "critic_learning_rate": 1.125209337e-3, "td_lambda": 0.5306405172}
     # a GA of population 1 would not be allowed: evaluate the runs as the driver does, one task each
     seeds = [gega.run_seed(0, 0, r) for r in range(fitness.repeats)]
@@ -31,7 +31,17 @@ def evaluate(fitness: SB3Fitness, workers: int) -> tuple[float, float, list]:
 
         with _make_pool(workers) as pool:
             results = list(pool.map(fitness.run, [genome] * len(seeds), seeds))
-    return time.perf_counter() - start, fitness.combine(results), [len(r["returns"]) for r in results]
+    return time.perf_counter() - start, fitness.combine(results), results
+
+
+def _steps(results: list[dict]) -> int:
+    return sum(r["steps"] for r in results)
+
+
+def _row(seconds: float, value: float, results: list[dict]) -> dict:
+    steps = _steps(results)
+    episodes = [len(r["returns"]) for r in results]
+    return dict(seconds=seconds, fitness=value, episodes=episodes, steps=steps, steps_per_second=steps / seconds)
 
 
 def main() -> None:
@@ -44,9 +54,9 @@ def main() -> None:
     fitness = SB3Fitness("TOCLA", "MountainCarContinuous-v0", episodes=args.episodes, repeats=args.repeats)
     rows = {}
     for workers in (1, 2):
-        seconds, value, lengths = evaluate(fitness, workers)
-        rows[str(workers)] = dict(seconds=seconds, fitness=value, episodes=lengths)
-        print(f"{workers} worker(s): {seconds:7.1f} s, fitness {value:.1f}", flush=True)
+        seconds, value, results = evaluate(fitness, workers)
+        rows[str(workers)] = _row(seconds, value, results)
+        print(f"{workers} worker(s): {seconds:7.1f} s, fitness {value:.1f}, {_steps(results)} steps", flush=True)
     print(f"speed-up with 2 workers: {rows['1']['seconds'] / rows['2']['seconds']:.2f}x")
     if args.autograd:
         autograd = SB3Fitness(
@@ -56,10 +66,12 @@ def main() -> None:
             episodes=args.episodes,
             repeats=args.repeats,
         )
-        seconds, value, lengths = evaluate(autograd, 2)
-        rows["2 (autograd)"] = dict(seconds=seconds, fitness=value, episodes=lengths)
-        print(f"2 workers, autograd: {seconds:7.1f} s, fitness {value:.1f}", flush=True)
-        print(f"compiled vs autograd, 2 workers: {seconds / rows['2']['seconds']:.2f}x")
+        seconds, value, results = evaluate(autograd, 2)
+        rows["2 (autograd)"] = _row(seconds, value, results)
+        print(f"2 workers, autograd: {seconds:7.1f} s, fitness {value:.1f}, {_steps(results)} steps", flush=True)
+        # the two paths round differently, so their runs (and episode lengths) part ways: compare steps/s
+        ratio = rows["2"]["steps_per_second"] / rows["2 (autograd)"]["steps_per_second"]
+        print(f"compiled vs autograd, 2 workers, steps/s: {ratio:.2f}x")
     if args.output:
         with open(args.output, "w") as f:
             json.dump(dict(episodes=args.episodes, repeats=args.repeats, results=rows), f, indent=1)
