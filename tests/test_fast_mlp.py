@@ -202,3 +202,14 @@ def test_unsupported_policy_falls_back_to_autograd():
     model.learn(100)
     assert model._fast_critic is None
     assert any(not th.equal(a, b) for a, b in zip(before, model.policy.parameters(), strict=True))
+
+
+def test_scheduled_learning_rates_match_the_autograd_reference():
+    def schedule(progress: float) -> float:
+        return 2e-3 * progress + 1e-4
+
+    fast, reference = _pair(TOCLA, MoveToTarget, 1, seed=9, actor_learning_rate=schedule, critic_learning_rate=schedule)
+    fast.learn(300)
+    reference.learn(300)
+    _assert_same_parameters(reference.policy, fast.policy)
+    assert fast.policy.actor_optimizer.param_groups[0]["lr"] < 2e-4

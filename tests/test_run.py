@@ -1,8 +1,11 @@
 """Each algorithm runs in the set-ups SB3 users have: 1 and 2 envs, VecNormalize, float32 and float64."""
 
+import itertools
+
 import numpy as np
 import pytest
 from conftest import ALGOS, SMALL_NET, MoveToTarget
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
@@ -138,3 +141,30 @@ def test_learn_restores_the_denormal_mode(before):
         assert flushing() == before
     finally:
         th.set_flush_denormal(False)
+
+
+@pytest.mark.parametrize("fast_updates", [True, False])
+def test_learning_rate_schedules_reach_the_optimisers(fast_updates):
+    # a schedule of the remaining progress: 1e-3 at the start, 1e-3 / 11 at the end
+    def actor_schedule(progress: float) -> float:
+        return 1e-3 / (1.0 + 10.0 * (1.0 - progress))
+
+    model = TOCLA(
+        "MlpPolicy",
+        MoveToTarget(),
+        actor_learning_rate=actor_schedule,
+        critic_learning_rate=2e-3,
+        seed=0,
+        policy_kwargs=dict(SMALL_NET, fast_updates=fast_updates),
+    )
+    seen = []
+
+    class Record(BaseCallback):
+        def _on_step(self) -> bool:
+            seen.append(self.model.policy.actor_optimizer.param_groups[0]["lr"])
+            return True
+
+    model.learn(200, callback=Record())
+    assert seen[0] == pytest.approx(1e-3, rel=1e-2) and seen[-1] == pytest.approx(1e-3 / 11, rel=0.05)
+    assert all(a >= b for a, b in itertools.pairwise(seen))
+    assert model.policy.critic_optimizer.param_groups[0]["lr"] == 2e-3
