@@ -129,6 +129,15 @@ def _adam_constants(steps, lr, beta1, beta2, eps):  # pragma: no cover - compile
     return step_size, inv_bias_correction2_sqrt, np.float32(1.0 - beta1), np.float32(beta2), np.float32(1.0 - beta2)
 
 
+@numba.njit(inline="always", **_JIT)
+def _adam(p, m, v, g, constants):  # pragma: no cover - compiled
+    """One element of torch.optim.Adam's step: the new parameter and moments."""
+    one_minus_beta1, beta2, one_minus_beta2, step_size, inv_bc2_sqrt, eps = constants
+    m = m + one_minus_beta1 * (g - m)
+    v = v * beta2 + one_minus_beta2 * (g * g)
+    return p - step_size * (m / (np.sqrt(v) * inv_bc2_sqrt + eps)), m, v
+
+
 @numba.njit(**_JIT)
 def _backward_adam(
     weights, biases, exp_avgs_w, exp_avg_sqs_w, exp_avgs_b, exp_avg_sqs_b, steps, outs, grad_out, activation,
@@ -136,7 +145,7 @@ def _backward_adam(
 ):  # fmt: skip  # pragma: no cover - compiled
     """Backpropagate ``grad_out`` (d loss / d last layer's output) and take one Adam step on every layer."""
     step_size, inv_bc2_sqrt, one_minus_beta1, beta2_32, one_minus_beta2 = _adam_constants(steps, lr, beta1, beta2, eps)
-    eps32 = np.float32(eps)
+    constants = (one_minus_beta1, beta2_32, one_minus_beta2, step_size, inv_bc2_sqrt, np.float32(eps))
     n_layers = len(weights)
     batch = grad_out.shape[0]
     grad_top = grad_out
@@ -157,14 +166,8 @@ def _backward_adam(
                 v_row = v_w[i]
                 g_i = grad_top[0, i]
                 for j in range(n_in):
-                    g = g_i * hb[j]
                     gb[j] += g_i * row[j]
-                    m = m_row[j]
-                    m = m + one_minus_beta1 * (g - m)
-                    v = v_row[j] * beta2_32 + one_minus_beta2 * (g * g)
-                    m_row[j] = m
-                    v_row[j] = v
-                    row[j] -= step_size * (m / (np.sqrt(v) * inv_bc2_sqrt + eps32))
+                    row[j], m_row[j], v_row[j] = _adam(row[j], m_row[j], v_row[j], g_i * hb[j], constants)
         grad_row = np.empty(n_in, dtype=np.float32)
         for i in range(n_out if batch > 1 else 0):
             row = w[i]
@@ -180,13 +183,7 @@ def _backward_adam(
                         grad_row[j] += g_i * hb[j]
                         gb[j] += g_i * row[j]
             for j in range(n_in):
-                g = grad_row[j]
-                m = m_row[j]
-                m = m + one_minus_beta1 * (g - m)
-                v = v_row[j] * beta2_32 + one_minus_beta2 * (g * g)
-                m_row[j] = m
-                v_row[j] = v
-                row[j] -= step_size * (m / (np.sqrt(v) * inv_bc2_sqrt + eps32))
+                row[j], m_row[j], v_row[j] = _adam(row[j], m_row[j], v_row[j], grad_row[j], constants)
         bias = biases[layer]
         m_b = exp_avgs_b[layer]
         v_b = exp_avg_sqs_b[layer]
@@ -194,11 +191,7 @@ def _backward_adam(
             g = np.float32(0.0)
             for b in range(batch):
                 g += grad_top[b, i]
-            m = m_b[i] + one_minus_beta1 * (g - m_b[i])
-            v = v_b[i] * beta2_32 + one_minus_beta2 * (g * g)
-            m_b[i] = m
-            v_b[i] = v
-            bias[i] -= step_size * (m / (np.sqrt(v) * inv_bc2_sqrt + eps32))
+            bias[i], m_b[i], v_b[i] = _adam(bias[i], m_b[i], v_b[i], g, constants)
         if layer > 0:
             # d loss / d pre-activation of the layer below, from its output h
             for b in range(batch):
