@@ -10,10 +10,14 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
 from sb3_tocla.cacla.policies import MlpPolicy
+from sb3_tocla.common.actor_replay import ActorReplay
 from sb3_tocla.common.actor_rules import cacla_weights, variance_scaled_repeats
 from sb3_tocla.common.lambda_return import OneStepReturn
 from sb3_tocla.common.online import OnlineActorCritic
 from sb3_tocla.common.policies import OnlineActorCriticPolicy
+
+#: the values of ``actor_update``
+ACTOR_UPDATES = ("online", "episode_replay")
 
 
 class CACLA(OnlineActorCritic):
@@ -32,6 +36,14 @@ class CACLA(OnlineActorCritic):
     :param gamma: discount factor, in [0, 1]
     :param variance_scaled: CACLA+Var: repeat the actor step ceil(delta / sqrt(var)) times, with var a
         running average of delta^2 (van Hasselt and Wiering, 2007)
+    :param actor_update: ``"online"``: the actor steps at every transition, as the paper's equations
+        say; ``"episode_replay"``: the variant of the paper's authors' code, where the samples go to a
+        replay buffer and the actor learns only at each episode end (see ``replay_*``)
+    :param replay_buffer_size: ``"episode_replay"``: the samples kept (the latest ones)
+    :param replay_gradient_steps: ``"episode_replay"``: the actor's minibatch steps at each episode end
+    :param replay_batch_size: ``"episode_replay"``: the samples drawn, with replacement, for each step;
+        those with delta > 0 form its loss MSE(mu(S), A)
+    :param replay_max_grad_norm: ``"episode_replay"``: the actor's gradient norm is clipped to this
     :param exploration_std: initial standard deviation sigma of the Gaussian exploration noise
     :param exploration_decay: per finished episode, sigma <- max(exploration_std_min, sigma * decay)
     :param exploration_std_min: the floor of sigma
@@ -56,6 +68,11 @@ class CACLA(OnlineActorCritic):
         critic_learning_rate: float | Schedule = 7.373596187e-4,
         gamma: float = 0.99,
         variance_scaled: bool = False,
+        actor_update: str = "online",
+        replay_buffer_size: int = 4000,
+        replay_gradient_steps: int = 100,
+        replay_batch_size: int = 32,
+        replay_max_grad_norm: float = 1.0,
         exploration_std: float = 1.0,
         exploration_decay: float = 0.9995,
         exploration_std_min: float = 0.1,
@@ -86,10 +103,47 @@ class CACLA(OnlineActorCritic):
             device=device,
             _init_setup_model=False,
         )
+        if actor_update not in ACTOR_UPDATES:
+            raise ValueError(f"actor_update must be one of {ACTOR_UPDATES}, got {actor_update!r}")
+        if actor_update == "episode_replay" and variance_scaled:
+            raise ValueError("variance_scaled applies to actor_update='online' only")
+        for name, value in (
+            ("replay_buffer_size", replay_buffer_size),
+            ("replay_gradient_steps", replay_gradient_steps),
+            ("replay_batch_size", replay_batch_size),
+        ):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+        if not isinstance(replay_max_grad_norm, (int, float)) or not replay_max_grad_norm > 0:
+            raise ValueError(f"replay_max_grad_norm must be a positive number, got {replay_max_grad_norm!r}")
         self.variance_scaled = variance_scaled
+        self.actor_update = actor_update
+        self.replay_buffer_size = int(replay_buffer_size)
+        self.replay_gradient_steps = int(replay_gradient_steps)
+        self.replay_batch_size = int(replay_batch_size)
+        self.replay_max_grad_norm = float(replay_max_grad_norm)
         self._delta_variance = 1.0
+        self._actor_replay: ActorReplay | None = None
+        self._replay_rng = np.random.default_rng(None if seed is None else [seed, 1])
         if _init_setup_model:
             self._setup_model()
+
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        if self.actor_update == "episode_replay" and self._actor_replay is None:
+            obs_dim = int(np.prod(self.observation_space.shape))
+            act_dim = int(np.prod(self.action_space.shape))
+            self._actor_replay = ActorReplay(self.replay_buffer_size, obs_dim, act_dim)
+
+    def set_random_seed(self, seed: int | None = None) -> None:
+        """
+        Seed python, numpy, torch, the action space, the env, the exploration noise and the replay draws.
+
+        :param seed: the seed; None leaves the generators as they are
+        """
+        super().set_random_seed(seed)
+        if seed is not None:
+            self._replay_rng = np.random.default_rng([seed, 1])
 
     def _make_return_estimator(self) -> OneStepReturn:
         # critic target: R_{t+1} + gamma V(S_{t+1})
@@ -97,9 +151,21 @@ class CACLA(OnlineActorCritic):
 
     def _train_actor(self, obs: np.ndarray, actions: np.ndarray, advantages: np.ndarray, stds: np.ndarray) -> None:
         # CACLA: where delta > 0, move mu(S) toward the action that did better than expected
+        if self._actor_replay is not None:
+            self._actor_replay.add(obs.reshape(len(obs), -1), actions, advantages)  # learned from at the episode end
+            return
         if not self.variance_scaled:
             self._actor_step(obs, actions, cacla_weights(advantages))
             return
         repeats, self._delta_variance = variance_scaled_repeats(advantages, self._delta_variance)
         for r in range(int(repeats.max(initial=0))):
             self._actor_step(obs, actions, (repeats > r).astype(np.float64))
+
+    def _on_episode_end(self, env_index: int) -> None:
+        # the authors' variant: minibatch steps on MSE(mu(S), A) over replayed samples with delta > 0
+        if self._actor_replay is None:
+            return
+        for _ in range(self.replay_gradient_steps):
+            batch = self._actor_replay.sample_positive(self._replay_rng, self.replay_batch_size)
+            if batch is not None:
+                self._clipped_actor_step(*batch, max_grad_norm=self.replay_max_grad_norm)

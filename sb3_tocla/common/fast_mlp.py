@@ -410,6 +410,10 @@ class FastMLP:
         self._kept = None  # the step that follows changes the weights
         return source, rows, outs
 
+    def drop_kept(self) -> None:
+        """Forget the kept forward pass (call it after changing the weights some other way)."""
+        self._kept = None
+
     def forward(self, x: np.ndarray, keep: bool = False) -> np.ndarray:
         """
         The network's output (after the output transform) on a batch; :attr:`finite` says whether it is all finite.

@@ -234,6 +234,13 @@ class OnlineActorCritic(BaseAlgorithm):
     def _train_log_extras(self) -> None:
         """Record algorithm-specific ``train/`` values (called when logs are dumped)."""
 
+    def _on_episode_end(self, env_index: int) -> None:
+        """
+        Called when an episode of env ``env_index`` has ended, after its last updates.
+
+        :param env_index: the env whose episode ended
+        """
+
     # ---- model set-up ------------------------------------------------------------------------------
 
     def _setup_model(self) -> None:
@@ -438,6 +445,7 @@ class OnlineActorCritic(BaseAlgorithm):
         if any_done:
             for i in range(n_envs):
                 if done_list[i]:
+                    self._on_episode_end(i)
                     self.exploration_stds[i] = max(self.exploration_std_min, self.exploration_stds[i] * self.exploration_decay)
                     self._episode_num += 1
                     if log_interval is not None and self._episode_num % log_interval == 0:
@@ -551,6 +559,35 @@ class OnlineActorCritic(BaseAlgorithm):
             self.policy.actor_optimizer.zero_grad(set_to_none=True)
             actor_loss.backward()
             self.policy.actor_optimizer.step()
+        self._n_actor_updates += 1
+        self._stats["actor_loss"] += actor_loss_value
+        self._stats["actor_steps"] += 1
+
+    def _clipped_actor_step(self, obs: np.ndarray, actions: np.ndarray, max_grad_norm: float) -> None:
+        """
+        One autograd actor step on MSE(mu(S), A) (the mean over samples and action dimensions), its
+        gradient norm clipped to ``max_grad_norm``; the compiled actor's kept forward pass is dropped.
+
+        :param obs: raw observations, shape (m, obs_dim)
+        :param actions: the actions to move toward, shape (m, act_dim)
+        :param max_grad_norm: the largest gradient norm
+        """
+        policy = self.policy
+        features = policy.scale_observation(th.as_tensor(obs, device=self.device))
+        targets = th.as_tensor(actions, device=self.device, dtype=th.float32).reshape(len(actions), -1)
+        actor_loss = th.nn.functional.mse_loss(policy.actor_mean(features), targets)
+        actor_loss_value = float(actor_loss.detach())
+        if not math.isfinite(actor_loss_value):
+            raise DivergenceError(
+                f"The actor diverged at step {self.num_timesteps}: its loss is {actor_loss_value}. "
+                "Try a smaller actor_learning_rate."
+            )
+        policy.actor_optimizer.zero_grad(set_to_none=True)
+        actor_loss.backward()
+        th.nn.utils.clip_grad_norm_(policy.actor.parameters(), max_grad_norm)
+        policy.actor_optimizer.step()
+        if self._fast_actor is not None:
+            self._fast_actor.drop_kept()
         self._n_actor_updates += 1
         self._stats["actor_loss"] += actor_loss_value
         self._stats["actor_steps"] += 1

@@ -37,6 +37,12 @@ class TOCLA(CACLA):
     :param max_return_horizon: the cap of the derived K
     :param variance_scaled: CACLA+Var: repeat the actor step ceil(delta / sqrt(var)) times, with var a
         running average of delta^2 (van Hasselt and Wiering, 2007)
+    :param actor_update: ``"online"`` (the paper's equations) or ``"episode_replay"`` (the paper's
+        authors' code: the actor learns at episode ends from a replay buffer); see :class:`~sb3_tocla.CACLA`
+    :param replay_buffer_size: ``"episode_replay"``: the samples kept (the latest ones)
+    :param replay_gradient_steps: ``"episode_replay"``: the actor's minibatch steps at each episode end
+    :param replay_batch_size: ``"episode_replay"``: the samples drawn for each step (those with delta > 0 count)
+    :param replay_max_grad_norm: ``"episode_replay"``: the actor's gradient norm is clipped to this
     :param exploration_std: initial standard deviation sigma of the Gaussian exploration noise
     :param exploration_decay: per finished episode, sigma <- max(exploration_std_min, sigma * decay)
     :param exploration_std_min: the floor of sigma
@@ -64,6 +70,11 @@ class TOCLA(CACLA):
         horizon_eta: float = 0.01,
         max_return_horizon: int = 50,
         variance_scaled: bool = False,
+        actor_update: str = "online",
+        replay_buffer_size: int = 4000,
+        replay_gradient_steps: int = 100,
+        replay_batch_size: int = 32,
+        replay_max_grad_norm: float = 1.0,
         exploration_std: float = 1.0,
         exploration_decay: float = 0.9995,
         exploration_std_min: float = 0.1,
@@ -93,6 +104,11 @@ class TOCLA(CACLA):
             seed=seed,
             device=device,
             variance_scaled=variance_scaled,
+            actor_update=actor_update,
+            replay_buffer_size=replay_buffer_size,
+            replay_gradient_steps=replay_gradient_steps,
+            replay_batch_size=replay_batch_size,
+            replay_max_grad_norm=replay_max_grad_norm,
             _init_setup_model=False,
         )
         self.td_lambda = td_lambda

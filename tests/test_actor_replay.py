@@ -1,0 +1,86 @@
+"""The episode-end replay actor of CACLA and TOCLA (the variant of the paper's authors' code)."""
+
+import numpy as np
+import pytest
+import torch as th
+from conftest import SMALL_NET, MoveToTarget
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.monitor import Monitor
+
+from sb3_tocla import CACLA, TOCLA
+from sb3_tocla.common.actor_replay import ActorReplay
+
+REPLAY = dict(actor_update="episode_replay")
+
+
+def actor_params(model) -> th.Tensor:
+    return th.cat([p.detach().flatten() for p in model.policy.actor.parameters()]).clone()
+
+
+def test_buffer_keeps_the_latest_and_draws_positive_samples():
+    buffer = ActorReplay(3, obs_dim=1, act_dim=1)
+    assert buffer.sample_positive(np.random.default_rng(0), 8) is None
+    for k in range(5):
+        buffer.add(np.array([[k]], dtype=np.float32), np.array([[10 * k]], dtype=np.float32), np.array([k - 2.5]))
+    assert len(buffer) == 3 and sorted(buffer.obs.ravel().tolist()) == [2.0, 3.0, 4.0]
+    obs, actions = buffer.sample_positive(np.random.default_rng(0), 64)
+    # only samples 3 and 4 have delta > 0; their actions came with them
+    assert set(obs.ravel().tolist()) == {3.0, 4.0}
+    np.testing.assert_array_equal(actions.ravel(), 10 * obs.ravel())
+
+
+@pytest.mark.parametrize("algo", [CACLA, TOCLA])
+def test_actor_learns_only_at_episode_ends(algo):
+    model = algo("MlpPolicy", MoveToTarget(), seed=0, policy_kwargs=SMALL_NET, **REPLAY)
+    changed_at: list[int] = []
+
+    class Watch(BaseCallback):
+        def _on_training_start(self) -> None:
+            self.last = actor_params(self.model)
+
+        def _on_step(self) -> bool:
+            now = actor_params(self.model)
+            if not th.equal(now, self.last):
+                changed_at.append(self.model.num_timesteps)
+            self.last = now
+            return True
+
+    model.learn(300, callback=Watch())
+    # MoveToTarget's episodes last 10 steps: the actor moves at their ends, and only there
+    assert changed_at and all(t % 10 == 0 for t in changed_at)
+    assert model._n_actor_updates > 0 and len(model._actor_replay) >= 290
+
+
+@pytest.mark.parametrize("algo", [CACLA, TOCLA])
+def test_replay_actor_learns_move_to_target(algo):
+    model = algo("MlpPolicy", MoveToTarget(), seed=0, exploration_std=0.5, policy_kwargs=SMALL_NET, **REPLAY)
+    model.learn(3000)
+    after, _ = evaluate_policy(model, Monitor(MoveToTarget()), n_eval_episodes=50, deterministic=True)
+    assert after > -1.2, f"{algo.__name__} return {after:.2f}"
+
+
+def test_replay_state_is_saved_and_the_run_continues_identically(tmp_path):
+    model = TOCLA("MlpPolicy", MoveToTarget(), seed=0, policy_kwargs=SMALL_NET, **REPLAY)
+    model.learn(55)
+    model.save(tmp_path / "model.zip")
+    loaded = TOCLA.load(tmp_path / "model.zip", env=MoveToTarget())
+    assert loaded.actor_update == "episode_replay" and len(loaded._actor_replay) == len(model._actor_replay) >= 50
+    np.testing.assert_array_equal(loaded._actor_replay.obs, model._actor_replay.obs)
+    # the same draws from here on: the replay generator's state came with the model
+    assert loaded._replay_rng.integers(0, 1 << 30) == model._replay_rng.integers(0, 1 << 30)
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(actor_update="replay"), "actor_update"),
+        (dict(actor_update="episode_replay", variance_scaled=True), "variance_scaled"),
+        (dict(replay_batch_size=0), "replay_batch_size"),
+        (dict(replay_buffer_size=2.5), "replay_buffer_size"),
+        (dict(replay_max_grad_norm=0.0), "replay_max_grad_norm"),
+    ],
+)
+def test_bad_replay_arguments_are_named(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        CACLA("MlpPolicy", MoveToTarget(), **kwargs)
