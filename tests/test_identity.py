@@ -44,6 +44,27 @@ def test_truncation_bootstraps(algo):
     assert np.all(model.exploration_stds < 1.0)
 
 
+@pytest.mark.parametrize("algo", ALGOS)
+def test_time_limit_as_terminal(algo):
+    """
+    bootstrap_time_limits=False: the 5-step limit ends the return. For the one (aliased) state, TD(0)'s
+    fixed point is 1 / (1 - 0.9 * 4/5) = 3.57 and the mean Monte Carlo return 2.63 (a lambda-return lies
+    between): far from the 10 of bootstrapping.
+    """
+    model = algo(
+        "MlpPolicy",
+        ConstantReward(max_steps=5),
+        gamma=0.9,
+        critic_learning_rate=1e-2,
+        bootstrap_time_limits=False,
+        seed=0,
+        policy_kwargs=SMALL_NET,
+    )
+    model.learn(3000)
+    value = model.policy.predict_values(th.zeros(1, 1)).item()
+    assert 2.4 < value < 4.0, f"{algo.__name__}: V(s0) = {value:.3f}"
+
+
 class JumpAtTimeLimit(ConstantReward):
     """Observations -1 after a reset and +1 at the last step: the bootstrap must use the +1."""
 

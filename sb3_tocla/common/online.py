@@ -125,6 +125,8 @@ class OnlineActorCritic(BaseAlgorithm):
     :param exploration_std_min: the floor of sigma
     :param normalize_observations: scale each observation dimension with finite bounds to [-1, 1]
         (set it to False when a ``VecNormalize`` already normalises observations)
+    :param bootstrap_time_limits: at a time-limit truncation, bootstrap the critic's target from
+        V(S_T) (True), or treat the end as terminal, V = 0 (False, as the paper's authors' code did)
     :param stats_window_size: window size for the rollout logging, in episodes
     :param tensorboard_log: the log location for tensorboard (if None, no logging)
     :param policy_kwargs: additional arguments passed to the policy on creation
@@ -151,6 +153,7 @@ class OnlineActorCritic(BaseAlgorithm):
         exploration_decay: float = 0.9995,
         exploration_std_min: float = 0.1,
         normalize_observations: bool = True,
+        bootstrap_time_limits: bool = True,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -199,6 +202,7 @@ class OnlineActorCritic(BaseAlgorithm):
         self.exploration_decay = exploration_decay
         self.exploration_std_min = exploration_std_min
         self.normalize_observations = normalize_observations
+        self.bootstrap_time_limits = bool(bootstrap_time_limits)
 
         # Per-env learning state, created at the first learn(); saved with the model.
         self.exploration_stds: np.ndarray | None = None
@@ -392,7 +396,8 @@ class OnlineActorCritic(BaseAlgorithm):
         self._update_info_buffer(infos, dones)
 
         # Bootstrap value of S_{t+1}: 0 if terminated, V(S_{t+1}) otherwise, also at a time-limit
-        # truncation, where the VecEnv has already reset and S_{t+1} is the terminal observation.
+        # truncation, where the VecEnv has already reset and S_{t+1} is the terminal observation
+        # (with bootstrap_time_limits=False a truncation counts as a termination).
         done_list = dones.tolist()
         any_done = True in done_list
         terminated = list(done_list)
@@ -400,7 +405,7 @@ class OnlineActorCritic(BaseAlgorithm):
         if any_done:
             next_obs = new_obs.copy()
             for i in range(n_envs):
-                if done_list[i] and infos[i].get("TimeLimit.truncated", False):
+                if done_list[i] and self.bootstrap_time_limits and infos[i].get("TimeLimit.truncated", False):
                     terminated[i] = False
                     next_obs[i] = infos[i]["terminal_observation"]
         next_values, finite = self._values(np.concatenate([next_obs, *heads]))
