@@ -427,11 +427,6 @@ class OnlineActorCritic(BaseAlgorithm):
         # state per env, oldest first (an episode end flushes up to K states of an env). The first
         # round's states are the heads above.
         for r in range(max(map(len, ready))):
-            if n_envs == 1:
-                sample_obs, sample_actions, target = ready[0][r]
-                kept = (critic_rows, actor_rows) if r == 0 else None
-                self._train(sample_obs, sample_actions, np.array([target]), self.exploration_stds, kept)
-                continue
             envs = [i for i in range(n_envs) if len(ready[i]) > r]
             samples = [ready[i][r] for i in envs]
             if len(samples) == 1:
@@ -439,12 +434,13 @@ class OnlineActorCritic(BaseAlgorithm):
             else:
                 sample_obs = np.concatenate([s[0] for s in samples])
                 sample_actions = np.concatenate([s[1] for s in samples])
+            every_env = len(envs) == n_envs
             self._train(
                 sample_obs,
                 sample_actions,
                 np.array([s[2] for s in samples]),
-                self.exploration_stds[envs],
-                (critic_rows[envs], actor_rows[envs]) if r == 0 else None,
+                self.exploration_stds if every_env else self.exploration_stds[envs],
+                None if r > 0 else (critic_rows, actor_rows) if every_env else (critic_rows[envs], actor_rows[envs]),
             )
 
         if any_done:
