@@ -1,4 +1,4 @@
-"""The episode-end replay actor of CACLA and TOCLA (the variant of the paper's authors' code)."""
+"""The episode-end replay actor of CACLA and TOCLA, and CACLA's replay critic (the variant of the paper's authors' code)."""
 
 import numpy as np
 import pytest
@@ -10,12 +10,17 @@ from stable_baselines3.common.monitor import Monitor
 
 from sb3_tocla import CACLA, TOCLA
 from sb3_tocla.common.actor_replay import ActorReplay
+from sb3_tocla.common.critic_replay import TransitionReplay
 
 REPLAY = dict(actor_update="episode_replay")
 
 
 def actor_params(model) -> th.Tensor:
     return th.cat([p.detach().flatten() for p in model.policy.actor.parameters()]).clone()
+
+
+def critic_params(model) -> th.Tensor:
+    return th.cat([p.detach().flatten() for p in model.policy.critic.parameters()]).clone()
 
 
 def test_buffer_keeps_the_latest_and_draws_positive_samples():
@@ -79,8 +84,90 @@ def test_replay_state_is_saved_and_the_run_continues_identically(tmp_path):
         (dict(replay_batch_size=0), "replay_batch_size"),
         (dict(replay_buffer_size=2.5), "replay_buffer_size"),
         (dict(replay_max_grad_norm=0.0), "replay_max_grad_norm"),
+        (dict(critic_update="offline"), "critic_update"),
     ],
 )
 def test_bad_replay_arguments_are_named(kwargs, message):
     with pytest.raises(ValueError, match=message):
         CACLA("MlpPolicy", MoveToTarget(), **kwargs)
+
+
+# ---- CACLA's replay critic --------------------------------------------------------------------------
+
+BOTH_REPLAYS = dict(actor_update="episode_replay", critic_update="episode_replay")
+
+
+def test_transition_buffer_keeps_the_latest_transitions():
+    buffer = TransitionReplay(3, obs_dim=1)
+    assert buffer.sample(np.random.default_rng(0), 4) is None
+    for k in range(5):
+        buffer.add(np.array([[k]], dtype=np.float32), [float(k)], np.array([[k + 1]], dtype=np.float32), [k == 4])
+    assert len(buffer) == 3
+    obs, rewards, next_obs, terminals = buffer.sample(np.random.default_rng(0), 64)
+    assert set(obs.ravel().tolist()) == {2.0, 3.0, 4.0}
+    # every field of a transition came with it
+    np.testing.assert_array_equal(rewards, obs.ravel())
+    np.testing.assert_array_equal(next_obs.ravel(), obs.ravel() + 1)
+    np.testing.assert_array_equal(terminals, obs.ravel() == 4)
+
+
+def test_replay_critic_learns_only_at_episode_ends():
+    model = CACLA("MlpPolicy", MoveToTarget(), seed=0, policy_kwargs=SMALL_NET, critic_update="episode_replay")
+    changed_at: list[int] = []
+
+    class Watch(BaseCallback):
+        def _on_training_start(self) -> None:
+            self.last = critic_params(self.model)
+
+        def _on_step(self) -> bool:
+            now = critic_params(self.model)
+            if not th.equal(now, self.last):
+                changed_at.append(self.model.num_timesteps)
+            self.last = now
+            return True
+
+    model.learn(300, callback=Watch())
+    assert len(changed_at) == 30 and all(t % 10 == 0 for t in changed_at)
+    # the actor, online here, still steps within episodes
+    assert model._n_actor_updates > 30 and len(model._critic_replay) == 300
+
+
+def test_replay_critic_fits_the_one_step_target():
+    # gamma = 0, so the target is the reward: the replay steps fit V(S) to the buffer's rewards
+    model = CACLA("MlpPolicy", MoveToTarget(), seed=0, gamma=0.0, policy_kwargs=SMALL_NET, **BOTH_REPLAYS)
+    model.learn(9)  # no episode has ended: the critic has not stepped
+    buffer = model._critic_replay
+
+    def td_error() -> float:
+        policy = model.policy
+        with th.no_grad():
+            v = policy.value(policy.scale_observation(th.as_tensor(buffer.obs[: len(buffer)])))
+            v_next = policy.value(policy.scale_observation(th.as_tensor(buffer.next_obs[: len(buffer)])))
+        not_terminal = th.as_tensor(~buffer.terminals[: len(buffer)], dtype=th.float32)
+        target = th.as_tensor(buffer.rewards[: len(buffer)], dtype=th.float32) + model.gamma * not_terminal * v_next
+        return float((target - v).square().mean())
+
+    before = td_error()
+    for _ in range(3):
+        model._on_episode_end(0)
+    assert td_error() < 0.5 * before
+
+
+def test_replay_critic_state_is_saved():
+    model = CACLA("MlpPolicy", MoveToTarget(), seed=0, policy_kwargs=SMALL_NET, **BOTH_REPLAYS)
+    model.learn(55)
+    import io
+
+    buffer = io.BytesIO()
+    model.save(buffer)
+    buffer.seek(0)
+    loaded = CACLA.load(buffer, env=MoveToTarget())
+    assert loaded.critic_update == "episode_replay" and len(loaded._critic_replay) == len(model._critic_replay) == 55
+    np.testing.assert_array_equal(loaded._critic_replay.next_obs, model._critic_replay.next_obs)
+
+
+def test_cacla_with_both_replays_learns_move_to_target():
+    model = CACLA("MlpPolicy", MoveToTarget(), seed=0, exploration_std=0.5, policy_kwargs=SMALL_NET, **BOTH_REPLAYS)
+    model.learn(3000)
+    after, _ = evaluate_policy(model, Monitor(MoveToTarget()), n_eval_episodes=50, deterministic=True)
+    assert after > -1.2, f"CACLA return {after:.2f}"

@@ -12,12 +12,15 @@ from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from sb3_tocla.cacla.policies import MlpPolicy
 from sb3_tocla.common.actor_replay import ActorReplay
 from sb3_tocla.common.actor_rules import cacla_weights, variance_scaled_repeats
+from sb3_tocla.common.critic_replay import TransitionReplay
 from sb3_tocla.common.lambda_return import OneStepReturn
 from sb3_tocla.common.online import OnlineActorCritic
 from sb3_tocla.common.policies import OnlineActorCriticPolicy
 
 #: the values of ``actor_update``
 ACTOR_UPDATES = ("online", "episode_replay")
+#: the values of ``critic_update``
+CRITIC_UPDATES = ("online", "episode_replay")
 
 
 class CACLA(OnlineActorCritic):
@@ -39,10 +42,15 @@ class CACLA(OnlineActorCritic):
     :param actor_update: ``"online"``: the actor steps at every transition, as the paper's equations
         say; ``"episode_replay"``: the variant of the paper's authors' code, where the samples go to a
         replay buffer and the actor learns only at each episode end (see ``replay_*``)
+    :param critic_update: ``"online"``: the TD(0) critic steps at every transition; ``"episode_replay"``:
+        the paper's authors' code again, where the transitions go to a replay buffer and, at each
+        episode end and before the actor's replay, the critic takes ``replay_gradient_steps`` minibatch
+        steps of ``replay_batch_size`` transitions on MSE(V(S), R + gamma V(S')), the target recomputed
+        and held fixed. delta, for the actor, is then that of the critic as it was at the step
     :param replay_buffer_size: ``"episode_replay"``: the samples kept (the latest ones)
-    :param replay_gradient_steps: ``"episode_replay"``: the actor's minibatch steps at each episode end
+    :param replay_gradient_steps: ``"episode_replay"``: the minibatch steps at each episode end
     :param replay_batch_size: ``"episode_replay"``: the samples drawn, with replacement, for each step;
-        those with delta > 0 form its loss MSE(mu(S), A)
+        for the actor, those with delta > 0 form its loss MSE(mu(S), A)
     :param replay_max_grad_norm: ``"episode_replay"``: the actor's gradient norm is clipped to this
     :param exploration_std: initial standard deviation sigma of the Gaussian exploration noise
     :param exploration_decay: per finished episode, sigma <- max(exploration_std_min, sigma * decay)
@@ -71,6 +79,7 @@ class CACLA(OnlineActorCritic):
         gamma: float = 0.99,
         variance_scaled: bool = False,
         actor_update: str = "online",
+        critic_update: str = "online",
         replay_buffer_size: int = 4000,
         replay_gradient_steps: int = 100,
         replay_batch_size: int = 32,
@@ -109,6 +118,8 @@ class CACLA(OnlineActorCritic):
         )
         if actor_update not in ACTOR_UPDATES:
             raise ValueError(f"actor_update must be one of {ACTOR_UPDATES}, got {actor_update!r}")
+        if critic_update not in CRITIC_UPDATES:
+            raise ValueError(f"critic_update must be one of {CRITIC_UPDATES}, got {critic_update!r}")
         if actor_update == "episode_replay" and variance_scaled:
             raise ValueError("variance_scaled applies to actor_update='online' only")
         for name, value in (
@@ -122,6 +133,7 @@ class CACLA(OnlineActorCritic):
             raise ValueError(f"replay_max_grad_norm must be a positive number, got {replay_max_grad_norm!r}")
         self.variance_scaled = variance_scaled
         self.actor_update = actor_update
+        self.critic_update = critic_update
         self.replay_buffer_size = int(replay_buffer_size)
         self.replay_gradient_steps = int(replay_gradient_steps)
         self.replay_batch_size = int(replay_batch_size)
@@ -138,6 +150,8 @@ class CACLA(OnlineActorCritic):
             obs_dim = int(np.prod(self.observation_space.shape))
             act_dim = int(np.prod(self.action_space.shape))
             self._actor_replay = ActorReplay(self.replay_buffer_size, obs_dim, act_dim)
+        if getattr(self, "critic_update", "online") == "episode_replay" and self._critic_replay is None:
+            self._critic_replay = TransitionReplay(self.replay_buffer_size, int(np.prod(self.observation_space.shape)))
 
     def set_random_seed(self, seed: int | None = None) -> None:
         """
@@ -166,7 +180,13 @@ class CACLA(OnlineActorCritic):
             self._actor_step(obs, actions, (repeats > r).astype(np.float64))
 
     def _on_episode_end(self, env_index: int) -> None:
-        # the authors' variant: minibatch steps on MSE(mu(S), A) over replayed samples with delta > 0
+        # the authors' variant: the critic's minibatch steps on replayed transitions, then the actor's
+        # on MSE(mu(S), A) over replayed samples with delta > 0
+        if self._critic_replay is not None:
+            for _ in range(self.replay_gradient_steps):
+                batch = self._critic_replay.sample(self._replay_rng, self.replay_batch_size)
+                if batch is not None:
+                    self._critic_replay_step(*batch)
         if self._actor_replay is None:
             return
         for _ in range(self.replay_gradient_steps):

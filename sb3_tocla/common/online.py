@@ -27,6 +27,7 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import FloatSchedule, safe_mean, update_learning_rate
 
+from sb3_tocla.common.critic_replay import TransitionReplay
 from sb3_tocla.common.fast_mlp import FastMLP
 from sb3_tocla.common.lambda_return import return_horizon as derive_return_horizon
 from sb3_tocla.common.policies import OnlineActorCriticPolicy
@@ -213,6 +214,8 @@ class OnlineActorCritic(BaseAlgorithm):
         self._fast_actor: FastMLP | None = None
         self._fast_critic: FastMLP | None = None
         self._kept_rows: np.ndarray | None = None
+        # set by an algorithm whose critic learns from replayed transitions instead of at every step
+        self._critic_replay: TransitionReplay | None = None
         self._reset_train_stats()
 
         if _init_setup_model:
@@ -414,6 +417,8 @@ class OnlineActorCritic(BaseAlgorithm):
 
         ready: list[list[tuple[np.ndarray, np.ndarray, float]]] = []
         reward_list = rewards.tolist()
+        if self._critic_replay is not None:
+            self._critic_replay.add(obs, reward_list, next_obs, terminated)
         next_value_list = next_values.tolist()
         for i in range(n_envs):
             env_pending = pending[i]
@@ -497,7 +502,9 @@ class OnlineActorCritic(BaseAlgorithm):
         :param kept_rows: the rows of these states in the forward passes the compiled critic and
             actor kept (no step has been taken since), or None
         """
-        if self._fast_critic is not None:
+        if self._critic_replay is not None:  # the critic learns at episode ends: no step here
+            advantages = targets - self._values(obs)[0]
+        elif self._fast_critic is not None:
             values = self._fast_critic.train_value(obs, targets, None if kept_rows is None else kept_rows[0])
             advantages = targets - values.astype(np.float64)
         else:
@@ -510,7 +517,7 @@ class OnlineActorCritic(BaseAlgorithm):
                 f"The critic diverged at step {self.num_timesteps}: its loss is {critic_loss_value}. "
                 "Try a smaller critic_learning_rate."
             )
-        if self._fast_critic is None:
+        if self._fast_critic is None and self._critic_replay is None:
             critic_loss = 0.5 * (th.as_tensor(targets, device=self.device, dtype=th.float32) - values_t).square().mean()
             self.policy.critic_optimizer.zero_grad(set_to_none=True)
             critic_loss.backward()
@@ -563,6 +570,35 @@ class OnlineActorCritic(BaseAlgorithm):
         self._n_actor_updates += 1
         self._stats["actor_loss"] += actor_loss_value
         self._stats["actor_steps"] += 1
+
+    def _critic_replay_step(self, obs: np.ndarray, rewards: np.ndarray, next_obs: np.ndarray, terminals: np.ndarray) -> None:
+        """
+        One autograd critic step on MSE(V(S), R + gamma V(S')) over replayed transitions, the target
+        held fixed (V(S') = 0 where terminal); the compiled critic's kept forward pass is dropped.
+
+        :param obs: raw observations S, shape (m, obs_dim)
+        :param rewards: the rewards R, shape (m,)
+        :param next_obs: raw observations S', shape (m, obs_dim)
+        :param terminals: whether V(S') counts as 0, shape (m,)
+        """
+        policy = self.policy
+        with th.no_grad():
+            next_values = policy.value(policy.scale_observation(th.as_tensor(next_obs, device=self.device)))
+            not_terminal = th.as_tensor(~terminals, device=self.device, dtype=th.float32)
+            targets = th.as_tensor(rewards, device=self.device, dtype=th.float32) + self.gamma * not_terminal * next_values
+        values = policy.value(policy.scale_observation(th.as_tensor(obs, device=self.device)))
+        critic_loss = th.nn.functional.mse_loss(values, targets)
+        critic_loss_value = float(critic_loss.detach())
+        if not math.isfinite(critic_loss_value):
+            raise DivergenceError(
+                f"The critic diverged at step {self.num_timesteps}: its replay loss is {critic_loss_value}. "
+                "Try a smaller critic_learning_rate."
+            )
+        policy.critic_optimizer.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        policy.critic_optimizer.step()
+        if self._fast_critic is not None:
+            self._fast_critic.drop_kept()
 
     def _clipped_actor_step(self, obs: np.ndarray, actions: np.ndarray, max_grad_norm: float) -> None:
         """
