@@ -182,3 +182,22 @@ def test_solved_runs_looks_at_the_last_episodes():
     returns = np.array([[-50.0] * 20 + [90.0] * 10, [90.0] * 20 + [-50.0] * 10, [85.0] * 30])
     np.testing.assert_array_equal(solved_runs(returns), [True, False, True])
     np.testing.assert_array_equal(solved_runs(returns, threshold=88.0), [True, False, False])
+
+
+@pytest.mark.slow
+def test_a_dask_cluster_gives_the_same_results_as_local_workers(tmp_path, capsys):
+    import distributed
+    local, dask = tmp_path / "local", tmp_path / "dask"
+    args = ["--preset", "smoke", "--algos", "TOCLA", "--verbose", "0"]
+    for command in ("optimise", "learn"):
+        assert cli.main([command, *args, "--output", str(local)]) == 0
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None)
+    with cluster:
+        for command in ("optimise", "learn"):
+            assert cli.main([command, *args, "--output", str(dask), "--dask-scheduler", cluster.scheduler_address]) == 0
+    for k in range(PRESETS["smoke"].learning_runs):
+        ours = read_learning_run(learn_run_path(dask, "TOCLA", k))["returns"]
+        np.testing.assert_array_equal(ours, read_learning_run(learn_run_path(local, "TOCLA", k))["returns"])
+    results = [json.loads((d / "optimise" / "TOCLA" / "run_00" / "result.json").read_text()) for d in (local, dask)]
+    assert results[0]["best_genome"] == results[1]["best_genome"]
+    assert results[0]["generations"] == results[1]["generations"]
