@@ -59,7 +59,10 @@ def test_actor_learns_only_at_episode_ends(algo):
 
 @pytest.mark.parametrize("algo", [CACLA, TOCLA])
 def test_replay_actor_learns_move_to_target(algo):
-    model = algo("MlpPolicy", MoveToTarget(), seed=0, exploration_std=0.5, policy_kwargs=SMALL_NET, **REPLAY)
+    # episodes of 10 steps: 20 replay steps of 32 samples per episode is plenty (and keeps the test quick)
+    model = algo(
+        "MlpPolicy", MoveToTarget(), seed=0, exploration_std=0.5, policy_kwargs=SMALL_NET, replay_gradient_steps=20, **REPLAY
+    )
     model.learn(3000)
     after, _ = evaluate_policy(model, Monitor(MoveToTarget()), n_eval_episodes=50, deterministic=True)
     assert after > -1.2, f"{algo.__name__} return {after:.2f}"
@@ -167,7 +170,15 @@ def test_replay_critic_state_is_saved():
 
 
 def test_cacla_with_both_replays_learns_move_to_target():
-    model = CACLA("MlpPolicy", MoveToTarget(), seed=0, exploration_std=0.5, policy_kwargs=SMALL_NET, **BOTH_REPLAYS)
+    model = CACLA(
+        "MlpPolicy",
+        MoveToTarget(),
+        seed=0,
+        exploration_std=0.5,
+        policy_kwargs=SMALL_NET,
+        replay_gradient_steps=20,
+        **BOTH_REPLAYS,
+    )
     model.learn(3000)
     after, _ = evaluate_policy(model, Monitor(MoveToTarget()), n_eval_episodes=50, deterministic=True)
     assert after > -1.2, f"CACLA return {after:.2f}"

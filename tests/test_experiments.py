@@ -187,6 +187,7 @@ def test_solved_runs_looks_at_the_last_episodes():
 @pytest.mark.slow
 def test_a_dask_cluster_gives_the_same_results_as_local_workers(tmp_path, capsys):
     import distributed
+
     local, dask = tmp_path / "local", tmp_path / "dask"
     args = ["--preset", "smoke", "--algos", "TOCLA", "--verbose", "0"]
     for command in ("optimise", "learn"):
@@ -201,3 +202,14 @@ def test_a_dask_cluster_gives_the_same_results_as_local_workers(tmp_path, capsys
     results = [json.loads((d / "optimise" / "TOCLA" / "run_00" / "result.json").read_text()) for d in (local, dask)]
     assert results[0]["best_genome"] == results[1]["best_genome"]
     assert results[0]["generations"] == results[1]["generations"]
+
+
+def test_the_command_is_installed_with_its_subcommands():
+    import subprocess
+    import sys
+
+    command = [sys.executable, "-m", "sb3_tocla.experiments"]
+    done = subprocess.run([*command, "--help"], capture_output=True, text=True, check=True)
+    assert "{optimise,learn,report}" in done.stdout
+    done = subprocess.run([*command, "learn", "--help"], capture_output=True, text=True, check=True)
+    assert "--values {paper,optimised}" in done.stdout and "--dask-scheduler" in done.stdout
