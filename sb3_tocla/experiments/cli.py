@@ -25,6 +25,7 @@ from sb3_tocla.experiments.layout import ExperimentMismatchError, check_experime
 from sb3_tocla.experiments.paper import ALGORITHMS
 from sb3_tocla.experiments.presets import PRESETS, VARIANTS, get_preset, variant_kwargs
 from sb3_tocla.experiments.summary import AVERAGES
+from sb3_tocla.tuning.cli import json_object
 
 __all__ = ["build_parser", "main"]
 
@@ -34,16 +35,6 @@ def _algo(text: str) -> str:
     if name not in ALGORITHMS:
         raise argparse.ArgumentTypeError(f"unknown algorithm {text!r}: choose from {', '.join(ALGORITHMS)}")
     return name
-
-
-def _json_object(text: str) -> dict[str, Any]:
-    try:
-        value = json.loads(text)
-    except json.JSONDecodeError as error:
-        raise argparse.ArgumentTypeError(f"not valid JSON ({error}): {text!r}") from None
-    if not isinstance(value, dict):
-        raise argparse.ArgumentTypeError(f"must be a JSON object, got {text!r}")
-    return value
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -68,7 +59,7 @@ def build_parser() -> argparse.ArgumentParser:
             help="package: the package's defaults; authors: the paper's authors' code (time limits as terminal, "
             "episode-end replay actor for CACLA and TOCLA, replay critic for CACLA)",
         )
-        sub.add_argument("--kwargs", type=_json_object, default={}, help="more constructor arguments of every model, as JSON")
+        sub.add_argument("--kwargs", type=json_object, default={}, help="more constructor arguments of every model, as JSON")
         sub.add_argument("--seed", type=int, default=0, help="the seed of run 0 (run i uses seed + i)")
         sub.add_argument("--workers", type=int, default=1, help="parallel worker processes (1: this process)")
         sub.add_argument(

@@ -185,6 +185,16 @@ def _violin_box(plt, data: dict[str, list[float]], ylabel: str, title: str, log:
     plt.close(fig)
 
 
+def _save(plt, fig, ax, xlabel: str, ylabel: str, short_title: str, path: Path) -> None:
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.legend()
+    ax.set_title(short_title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 def _mean_band(ax, x: np.ndarray, curves: np.ndarray, label: str) -> None:
     mean, std = curves.mean(axis=0), curves.std(axis=0)
     ax.plot(x, mean, label=label)
@@ -261,15 +271,9 @@ def make_report(output: Path, solved_return: float = 80.0) -> dict[str, Any]:
                     errorevery=max(1, len(x) // 20),
                     capsize=2,
                 )
-        ax.set_xlabel("generation")
-        ax.set_ylabel("best fitness (Equ. 16)")
         ax.set_yscale("log")
-        ax.legend()
         title = "Fig. 6: the best fitness by generation, mean ± std over optimisation runs"
-        ax.set_title("Fig. 6")
-        fig.tight_layout()
-        fig.savefig(figure("fig6_fitness_by_generation.png", title), dpi=120)
-        plt.close(fig)
+        _save(plt, fig, ax, "generation", "best fitness (Equ. 16)", "Fig. 6", figure("fig6_fitness_by_generation.png", title))
 
         data = {a: [r.best_fitness for r in rs] for a, rs in finished.items() if rs}
         if data:
@@ -285,14 +289,8 @@ def make_report(output: Path, solved_return: float = 80.0) -> dict[str, Any]:
         for algo in ALGORITHMS:
             if algo in returns:
                 _mean_band(ax, np.arange(returns[algo].shape[1]), returns[algo], f"{algo} ({len(returns[algo])} runs)")
-        ax.set_xlabel("episode")
-        ax.set_ylabel("return")
-        ax.legend()
         title = "Fig. 8: the return by episode, mean ± std over learning runs"
-        ax.set_title("Fig. 8")
-        fig.tight_layout()
-        fig.savefig(figure("fig8_return_per_episode.png", title), dpi=120)
-        plt.close(fig)
+        _save(plt, fig, ax, "episode", "return", "Fig. 8", figure("fig8_return_per_episode.png", title))
 
         if "AC" in returns:
             solved = solved_runs(returns["AC"], solved_return)
@@ -301,17 +299,11 @@ def make_report(output: Path, solved_return: float = 80.0) -> dict[str, Any]:
             for mask, label in ((solved, "solved"), (~solved, "failed")):
                 if mask.any():
                     _mean_band(ax, x, returns["AC"][mask], f"AC, {label} ({int(mask.sum())} runs)")
-            ax.set_xlabel("episode")
-            ax.set_ylabel("return")
-            ax.legend()
             title = (
                 f"Fig. 9: AC's learning runs, solved (last 10 episodes average > {solved_return:g}) and failed, "
                 f"mean ± std: {int(solved.sum())} of {len(solved)} solved"
             )
-            ax.set_title("Fig. 9")
-            fig.tight_layout()
-            fig.savefig(figure("fig9_ac_solved_failed.png", title), dpi=120)
-            plt.close(fig)
+            _save(plt, fig, ax, "episode", "return", "Fig. 9", figure("fig9_ac_solved_failed.png", title))
 
         rows = []
         for algo in ALGORITHMS:

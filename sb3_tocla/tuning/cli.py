@@ -26,7 +26,8 @@ from sb3_tocla.tuning.search_spaces import paper_genes
 __all__ = ["build_parser", "main"]
 
 
-def _json_object(text: str) -> dict[str, Any]:
+def json_object(text: str) -> dict[str, Any]:
+    """An argparse type: a JSON object, as a dict."""
     try:
         value = json.loads(text)
     except json.JSONDecodeError as error:
@@ -61,11 +62,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--best", type=float, default=100.0, help="B, the best possible return of an episode")
     parser.add_argument(
         "--fixed-kwargs",
-        type=_json_object,
+        type=json_object,
         default={},
         help='constructor arguments of every model, as JSON, e.g. \'{"policy_kwargs": {"net_arch": [64, 64]}}\'',
     )
-    parser.add_argument("--env-kwargs", type=_json_object, default={}, help="keyword arguments of gymnasium.make, as JSON")
+    parser.add_argument("--env-kwargs", type=json_object, default={}, help="keyword arguments of gymnasium.make, as JSON")
     parser.add_argument(
         "--no-prune",
         action="store_true",
