@@ -92,11 +92,17 @@ def test_learn_resumes_a_cut_run_and_report_says_what_is_missing(tmp_path, capsy
 
     assert cli.main(["report", "--output", str(out)]) == 1  # data is missing
     err = capsys.readouterr().err
-    assert "CACLA learning run 0: not run" in err and "no optimisation run" in err
+    assert "CACLA: no learning run (0 of 2)" in err and "AC: no optimisation run (0 of 1)" in err
+    assert "TOCLA learning run" not in err
     _, rows = table(out / "report" / "table_v.md")
     assert rows[0][1] != "-" and rows[0][2] == "-"  # AC reported, CACLA missing
     assert (out / "report" / "fig8_return_per_episode.png").exists()
     assert not (out / "report" / "fig3_actor_learning_rate.png").exists()
+    learn_run_path(out, "TOCLA", 1).unlink()
+    assert cli.main(["report", "--output", str(out)]) == 1
+    assert "TOCLA learning run 1: not run" in capsys.readouterr().err
+    _, rows = table(out / "report" / "solved.md")
+    assert rows[1][1].endswith("of 1")  # TOCLA: the one run left
 
 
 def test_paper_values_are_table_iii(tmp_path):

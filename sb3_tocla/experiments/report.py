@@ -36,6 +36,9 @@ def load_optimisation(output: Path, runs: int) -> tuple[dict[str, list[gega.Resu
     results: dict[str, list[gega.Result]] = {}
     missing = []
     for algo in ALGORITHMS:
+        if not any((optimise_run_dir(output, algo, run) / "checkpoint.jsonl").exists() for run in range(runs)):
+            missing.append(f"{algo}: no optimisation run (0 of {runs})")
+            continue
         for run in range(runs):
             checkpoint = optimise_run_dir(output, algo, run) / "checkpoint.jsonl"
             if not checkpoint.exists():
@@ -63,6 +66,9 @@ def load_learning(output: Path, runs: int) -> tuple[dict[str, np.ndarray], list[
     missing = []
     for algo in ALGORITHMS:
         found = []
+        if not (output / "learn" / algo).is_dir():
+            missing.append(f"{algo}: no learning run (0 of {runs})")
+            continue
         for run in range(runs):
             path = learn_run_path(output, algo, run)
             if path.exists():
