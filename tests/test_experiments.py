@@ -219,3 +219,19 @@ def test_the_command_is_installed_with_its_subcommands():
     assert "{optimise,learn,report}" in done.stdout
     done = subprocess.run([*command, "learn", "--help"], capture_output=True, text=True, check=True)
     assert "--values {paper,optimised}" in done.stdout and "--dask-scheduler" in done.stdout
+
+
+@pytest.mark.parametrize("folder", ["paper-package", "paper-authors", "paper-terminal", "quick"])
+def test_the_committed_results_make_the_committed_tables(tmp_path, folder):
+    import shutil
+    from pathlib import Path
+
+    source = Path(__file__).resolve().parent.parent / "results" / folder
+    copy = tmp_path / folder
+    shutil.copytree(source, copy, ignore=shutil.ignore_patterns("report"))
+    cli.main(["report", "--output", str(copy)])
+    names = ["table_v.md", "table_v_vs_paper.md", "solved.md"]
+    if (source / "optimise").exists():
+        names += ["table_iii.md", "table_iii_vs_paper.md", "table_iv.md"]
+    for name in names:
+        assert (copy / "report" / name).read_text() == (source / "report" / name).read_text(), name

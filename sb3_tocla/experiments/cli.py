@@ -95,7 +95,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _identity(args: argparse.Namespace) -> dict[str, Any]:
-    return dict(preset=get_preset(args.preset).to_dict(), variant=args.variant, kwargs=args.kwargs, seed=args.seed)
+    # what the data depends on: the preset's numbers (not its description), the variant, the arguments and the seed
+    preset = {k: v for k, v in get_preset(args.preset).to_dict().items() if k != "description"}
+    return dict(preset=preset, variant=args.variant, kwargs=args.kwargs, seed=args.seed)
 
 
 def _executor(args: argparse.Namespace, parser: argparse.ArgumentParser) -> tuple[Executor | None, Any]:

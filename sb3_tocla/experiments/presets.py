@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-__all__ = ["PRESETS", "VARIANTS", "Preset", "get_preset", "variant_kwargs"]
+__all__ = ["PRESETS", "VARIANTS", "Preset", "get_preset", "scale_text", "variant_kwargs"]
 
 
 @dataclass(frozen=True)
@@ -63,7 +63,7 @@ PRESETS: dict[str, Preset] = {
         ),
         Preset(
             "quick",
-            "the paper's shape in about 30 minutes on 2 cores: 2 optimisation runs x 12 generations (population 8, "
+            "the paper's shape in about 20 minutes on 2 cores: 2 optimisation runs x 12 generations (population 8, "
             "tournament 4, 2 runs of 10 episodes per genome), then 5 learning runs x 40 episodes",
             optimisation_runs=2,
             generations=12,
@@ -102,6 +102,24 @@ VARIANTS: dict[str, dict[str, dict[str, Any]]] = {
         "TOCLA": {"bootstrap_time_limits": False, "actor_update": "episode_replay"},
     },
 }
+
+
+def scale_text(preset: dict[str, Any]) -> str:
+    """
+    The scale of an experiment in words, from a preset's numbers.
+
+    :param preset: :meth:`Preset.to_dict`, with or without its description
+    :return: e.g. "10 optimisation runs x 400 generations (population 8, tournament 4, 2 runs x 150 episodes per
+        genome); 20 learning runs x 150 episodes"
+    """
+    p = preset
+    limit = p["env_kwargs"].get("max_episode_steps")
+    return (
+        f"{p['optimisation_runs']} optimisation runs x {p['generations']} generations (population {p['population']}, "
+        f"tournament {p['tournament']}, {p['repeats']} runs x {p['optimisation_episodes']} episodes per genome); "
+        f"{p['learning_runs']} learning runs x {p['learning_episodes']} episodes"
+        + (f"; episodes cut at {limit} steps" if limit else "")
+    )
 
 
 def get_preset(name: str) -> Preset:

@@ -12,6 +12,7 @@ import gega
 from sb3_tocla.experiments.layout import learn_run_path, optimise_run_dir
 from sb3_tocla.experiments.learn import read_learning_run
 from sb3_tocla.experiments.paper import ALGORITHMS, TABLE_III, TABLE_IV, TABLE_IV_GENERATIONS, TABLE_V, TABLE_V_EPISODES
+from sb3_tocla.experiments.presets import scale_text
 from sb3_tocla.experiments.summary import (
     best_fitness_by_generation,
     mean_std,
@@ -228,7 +229,7 @@ def make_report(output: Path, solved_return: float = 80.0) -> dict[str, Any]:
     files: list[Path] = []
     sections = [
         f"# Report: preset `{preset['name']}`, variant `{identity['variant']}`\n",
-        f"Scale: {preset['description']}. Environment: {preset['env_id']} {preset['env_kwargs'] or ''}. "
+        f"Scale: {scale_text(preset)}. Environment: {preset['env_id']}. "
         f"Extra constructor arguments: {identity['kwargs'] or 'none'}. Seed of run 0: {identity['seed']}.\n",
     ]
 
