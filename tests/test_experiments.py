@@ -221,7 +221,7 @@ def test_the_command_is_installed_with_its_subcommands():
     assert "--values {paper,optimised}" in done.stdout and "--dask-scheduler" in done.stdout
 
 
-@pytest.mark.parametrize("folder", ["paper-package", "paper-authors", "paper-terminal", "quick"])
+@pytest.mark.parametrize("folder", ["paper-bootstrapped", "paper-authors", "paper-terminal", "quick"])
 def test_the_committed_results_make_the_committed_tables(tmp_path, folder):
     import shutil
     from pathlib import Path

@@ -36,7 +36,13 @@ def test_truncation_bootstraps(algo):
     about 4 (the mean of the 5-step-truncated discounted returns).
     """
     model = algo(
-        "MlpPolicy", ConstantReward(max_steps=5), gamma=0.9, critic_learning_rate=1e-2, seed=0, policy_kwargs=SMALL_NET
+        "MlpPolicy",
+        ConstantReward(max_steps=5),
+        gamma=0.9,
+        critic_learning_rate=1e-2,
+        bootstrap_time_limits=True,
+        seed=0,
+        policy_kwargs=SMALL_NET,
     )
     model.learn(3000)
     value = model.policy.predict_values(th.zeros(1, 1)).item()
@@ -47,7 +53,8 @@ def test_truncation_bootstraps(algo):
 @pytest.mark.parametrize("algo", ALGOS)
 def test_time_limit_as_terminal(algo):
     """
-    bootstrap_time_limits=False: the 5-step limit ends the return. For the one (aliased) state, TD(0)'s
+    bootstrap_time_limits=False (the default, here given explicitly): the 5-step limit ends the return.
+    For the one (aliased) state, TD(0)'s
     fixed point is 1 / (1 - 0.9 * 4/5) = 3.57 and the mean Monte Carlo return 2.63 (a lambda-return lies
     between): far from the 10 of bootstrapping.
     """
@@ -79,7 +86,14 @@ class JumpAtTimeLimit(ConstantReward):
 
 @pytest.mark.parametrize("algo", ALGOS)
 def test_bootstrap_uses_terminal_observation(algo, monkeypatch):
-    model = algo("MlpPolicy", JumpAtTimeLimit(max_steps=4), critic_learning_rate=1e-12, actor_learning_rate=1e-12, seed=0)
+    model = algo(
+        "MlpPolicy",
+        JumpAtTimeLimit(max_steps=4),
+        critic_learning_rate=1e-12,
+        actor_learning_rate=1e-12,
+        bootstrap_time_limits=True,
+        seed=0,
+    )
     seen = []
     make = model._make_return_estimator
 

@@ -10,13 +10,14 @@ from sb3_tocla import TOCLA
 @pytest.mark.slow
 def test_tocla_defaults_solve_mountain_car():
     """
-    A reaching episode scores about 90 and a failing one about -50. Seed 3 finds the goal in its
-    first episodes (measured: mean 82 over episodes 11-20, 88 over 21-30); any 10 consecutive
-    episodes above 80 need the goal reached in nearly all of them.
+    A reaching episode scores about 90 and a failing one about -50; any 10 consecutive episodes above
+    80 need the goal reached in nearly all of them. With the defaults (time limits as terminal) seed 3
+    scored 6, 86 and 88 per block of 10 episodes (results/paper-terminal, run 3); 17 of the 20 seeds
+    there pass this test's bar within 30 episodes.
     """
     model = TOCLA("MlpPolicy", "MountainCarContinuous-v0", seed=3)
-    model.learn(40 * 999, callback=StopTrainingOnMaxEpisodes(max_episodes=40))
+    model.learn(30 * 999, callback=StopTrainingOnMaxEpisodes(max_episodes=30))
     returns = np.array(model.get_env().envs[0].get_episode_rewards())
-    assert len(returns) == 40
+    assert len(returns) == 30
     best_window = np.convolve(returns, np.ones(10) / 10, mode="valid").max()
     assert best_window > 80, f"best 10-episode mean {best_window:.1f}; returns {np.round(returns, 1).tolist()}"

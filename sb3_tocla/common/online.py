@@ -126,8 +126,10 @@ class OnlineActorCritic(BaseAlgorithm):
     :param exploration_std_min: the floor of sigma
     :param normalize_observations: scale each observation dimension with finite bounds to [-1, 1]
         (set it to False when a ``VecNormalize`` already normalises observations)
-    :param bootstrap_time_limits: at a time-limit truncation, bootstrap the critic's target from
-        V(S_T) (True), or treat the end as terminal, V = 0 (False, as the paper's authors' code did)
+    :param bootstrap_time_limits: at a time-limit truncation, treat the end as terminal, V = 0 (False,
+        the default: as the paper's authors' code did, and what learns best on MountainCarContinuous-v0,
+        docs/reproduction.md), or bootstrap the critic's target from V(S_T) (True: SB3's convention,
+        right where the time limit is not part of the task)
     :param stats_window_size: window size for the rollout logging, in episodes
     :param tensorboard_log: the log location for tensorboard (if None, no logging)
     :param policy_kwargs: additional arguments passed to the policy on creation
@@ -154,7 +156,7 @@ class OnlineActorCritic(BaseAlgorithm):
         exploration_decay: float = 0.9995,
         exploration_std_min: float = 0.1,
         normalize_observations: bool = True,
-        bootstrap_time_limits: bool = True,
+        bootstrap_time_limits: bool = False,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
