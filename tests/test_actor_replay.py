@@ -59,9 +59,17 @@ def test_actor_learns_only_at_episode_ends(algo):
 
 @pytest.mark.parametrize("algo", [CACLA, TOCLA])
 def test_replay_actor_learns_move_to_target(algo):
-    # episodes of 10 steps: 20 replay steps of 32 samples per episode is plenty (and keeps the test quick)
+    # episodes of 10 steps: 20 replay steps of 32 samples per episode is plenty (and keeps the test quick).
+    # MoveToTarget's time limit only cuts an endless task short: bootstrapping is the right treatment
     model = algo(
-        "MlpPolicy", MoveToTarget(), seed=0, exploration_std=0.5, policy_kwargs=SMALL_NET, replay_gradient_steps=20, **REPLAY
+        "MlpPolicy",
+        MoveToTarget(),
+        seed=0,
+        exploration_std=0.5,
+        policy_kwargs=SMALL_NET,
+        replay_gradient_steps=20,
+        bootstrap_time_limits=True,
+        **REPLAY,
     )
     model.learn(3000)
     after, _ = evaluate_policy(model, Monitor(MoveToTarget()), n_eval_episodes=50, deterministic=True)
@@ -177,6 +185,7 @@ def test_cacla_with_both_replays_learns_move_to_target():
         exploration_std=0.5,
         policy_kwargs=SMALL_NET,
         replay_gradient_steps=20,
+        bootstrap_time_limits=True,  # MoveToTarget's time limit only cuts an endless task short
         **BOTH_REPLAYS,
     )
     model.learn(3000)
