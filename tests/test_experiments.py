@@ -235,3 +235,27 @@ def test_the_committed_results_make_the_committed_tables(tmp_path, folder):
         names += ["table_iii.md", "table_iii_vs_paper.md", "table_iv.md"]
     for name in names:
         assert (copy / "report" / name).read_text() == (source / "report" / name).read_text(), name
+
+
+def test_a_failing_run_is_recorded_and_the_others_go_on(tmp_path, capsys):
+    out = tmp_path / "failing"
+    # gamma out of range: every model's constructor raises, in its own run
+    argv = [
+        "learn",
+        "--preset",
+        "smoke",
+        "--output",
+        str(out),
+        "--algos",
+        "AC",
+        "--kwargs",
+        '{"gamma": 2.0}',
+        "--verbose",
+        "0",
+    ]
+    assert cli.main(argv) == 1
+    err = capsys.readouterr().err
+    assert "failed: AC/0: ValueError" in err and "failed: AC/1: ValueError" in err
+    assert "gamma" in learn_run_path(out, "AC", 0).with_name("run_00.error.txt").read_text()
+    assert cli.main(["report", "--output", str(out)]) == 1
+    assert "AC learning run 0: failed (ValueError" in capsys.readouterr().err

@@ -181,6 +181,7 @@ def run_learning(
             path.with_name(path.stem + ".error.txt").write_text(failed[f"{algo}/{run}"] + "\n")
         else:
             _write_run(path, result)
+            path.with_name(path.stem + ".error.txt").unlink(missing_ok=True)  # an earlier failure, now run
             if bar is not None:
                 bar.set_postfix_str(f"{algo} run {run}: last-10 mean {np.mean(result['returns'][-10:]):.1f}", refresh=False)
         if bar is not None:
