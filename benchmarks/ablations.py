@@ -18,9 +18,9 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 VARIANTS: dict[str, dict] = {
-    "online actor, time limits bootstrapped": {},
+    "online actor, time limits bootstrapped": dict(bootstrap_time_limits=True),
     "online actor, time limits terminal": dict(bootstrap_time_limits=False),
-    "replay actor, time limits bootstrapped": dict(actor_update="episode_replay"),
+    "replay actor, time limits bootstrapped": dict(actor_update="episode_replay", bootstrap_time_limits=True),
     "replay actor, time limits terminal": dict(actor_update="episode_replay", bootstrap_time_limits=False),
 }
 

@@ -25,8 +25,13 @@ def one_run(algo: str, eps: float, seed: int, episodes: int) -> list[float]:
 
     import sb3_tocla
 
+    # time limits bootstrapped, as when benchmarks/results/adam_eps.json was made (the default then)
     model = getattr(sb3_tocla, algo)(
-        "MlpPolicy", "MountainCarContinuous-v0", seed=seed, policy_kwargs=dict(optimizer_kwargs=dict(eps=eps, fused=True))
+        "MlpPolicy",
+        "MountainCarContinuous-v0",
+        seed=seed,
+        bootstrap_time_limits=True,
+        policy_kwargs=dict(optimizer_kwargs=dict(eps=eps, fused=True)),
     )
     model.learn(10**9, callback=StopTrainingOnMaxEpisodes(episodes))
     return [float(r) for r in model.get_env().envs[0].get_episode_rewards()]
