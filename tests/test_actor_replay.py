@@ -23,6 +23,25 @@ def critic_params(model) -> th.Tensor:
     return th.cat([p.detach().flatten() for p in model.policy.critic.parameters()]).clone()
 
 
+def steps_where_changed(model, params, steps: int) -> list[int]:
+    """Learn for ``steps`` steps and return the steps after which ``params(model)`` had changed."""
+    changed_at: list[int] = []
+
+    class Watch(BaseCallback):
+        def _on_training_start(self) -> None:
+            self.last = params(self.model)
+
+        def _on_step(self) -> bool:
+            now = params(self.model)
+            if not th.equal(now, self.last):
+                changed_at.append(self.model.num_timesteps)
+            self.last = now
+            return True
+
+    model.learn(steps, callback=Watch())
+    return changed_at
+
+
 def test_buffer_keeps_the_latest_and_draws_positive_samples():
     buffer = ActorReplay(3, obs_dim=1, act_dim=1)
     assert buffer.sample_positive(np.random.default_rng(0), 8) is None
@@ -38,20 +57,7 @@ def test_buffer_keeps_the_latest_and_draws_positive_samples():
 @pytest.mark.parametrize("algo", [CACLA, TOCLA])
 def test_actor_learns_only_at_episode_ends(algo):
     model = algo("MlpPolicy", MoveToTarget(), seed=0, policy_kwargs=SMALL_NET, **REPLAY)
-    changed_at: list[int] = []
-
-    class Watch(BaseCallback):
-        def _on_training_start(self) -> None:
-            self.last = actor_params(self.model)
-
-        def _on_step(self) -> bool:
-            now = actor_params(self.model)
-            if not th.equal(now, self.last):
-                changed_at.append(self.model.num_timesteps)
-            self.last = now
-            return True
-
-    model.learn(300, callback=Watch())
+    changed_at = steps_where_changed(model, actor_params, 300)
     # MoveToTarget's episodes last 10 steps: the actor moves at their ends, and only there
     assert changed_at and all(t % 10 == 0 for t in changed_at)
     assert model._n_actor_updates > 0 and len(model._actor_replay) >= 290
@@ -124,20 +130,7 @@ def test_transition_buffer_keeps_the_latest_transitions():
 
 def test_replay_critic_learns_only_at_episode_ends():
     model = CACLA("MlpPolicy", MoveToTarget(), seed=0, policy_kwargs=SMALL_NET, critic_update="episode_replay")
-    changed_at: list[int] = []
-
-    class Watch(BaseCallback):
-        def _on_training_start(self) -> None:
-            self.last = critic_params(self.model)
-
-        def _on_step(self) -> bool:
-            now = critic_params(self.model)
-            if not th.equal(now, self.last):
-                changed_at.append(self.model.num_timesteps)
-            self.last = now
-            return True
-
-    model.learn(300, callback=Watch())
+    changed_at = steps_where_changed(model, critic_params, 300)
     assert len(changed_at) == 30 and all(t % 10 == 0 for t in changed_at)
     # the actor, online here, still steps within episodes
     assert model._n_actor_updates > 30 and len(model._critic_replay) == 300
