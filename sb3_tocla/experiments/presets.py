@@ -63,14 +63,14 @@ PRESETS: dict[str, Preset] = {
         ),
         Preset(
             "quick",
-            "the paper's shape in about 20 minutes on 2 cores: 2 optimisation runs x 12 generations (population 8, "
-            "tournament 4, 2 runs of 10 episodes per genome), then 5 learning runs x 40 episodes",
+            "the paper's shape in about 30 minutes on 2 cores: 2 optimisation runs x 12 generations (population 8, "
+            "tournament 4, 2 runs of 15 episodes per genome), then 5 learning runs x 40 episodes",
             optimisation_runs=2,
             generations=12,
             population=8,
             tournament=4,
             repeats=2,
-            optimisation_episodes=10,
+            optimisation_episodes=15,
             learning_runs=5,
             learning_episodes=40,
         ),
