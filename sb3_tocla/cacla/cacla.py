@@ -152,7 +152,7 @@ class CACLA(OnlineActorCritic):
             obs_dim = int(np.prod(self.observation_space.shape))
             act_dim = int(np.prod(self.action_space.shape))
             self._actor_replay = ActorReplay(self.replay_buffer_size, obs_dim, act_dim)
-        if getattr(self, "critic_update", "online") == "episode_replay" and self._critic_replay is None:
+        if self.critic_update == "episode_replay" and self._critic_replay is None:
             self._critic_replay = TransitionReplay(self.replay_buffer_size, int(np.prod(self.observation_space.shape)))
 
     def set_random_seed(self, seed: int | None = None) -> None:

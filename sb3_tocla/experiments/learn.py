@@ -7,8 +7,8 @@ import io
 import math
 import os
 import time
-from collections.abc import Sequence
-from concurrent.futures import Executor, Future, ProcessPoolExecutor, wait
+from collections.abc import Callable, Sequence
+from concurrent.futures import Executor, ProcessPoolExecutor, wait
 from pathlib import Path
 from typing import Any
 
@@ -171,10 +171,11 @@ def run_learning(
     own_pool = executor is None and workers > 1 and len(todo) > 1
     pool = ProcessPoolExecutor(workers) if own_pool else executor
 
-    def finish(algo: str, run: int, future_or_result: Future | dict) -> None:
+    def finish(algo: str, run: int, get_result: Callable[[], dict[str, list[float]]]) -> None:
+        # get_result runs the learning run here, or collects it from its future
         path = learn_run_path(output, algo, run)
         try:
-            result = future_or_result.result() if isinstance(future_or_result, Future) else future_or_result
+            result = get_result()
         except Exception as error:  # a failing run loses no other run
             failed[f"{algo}/{run}"] = f"{type(error).__name__}: {error}"
             path.parent.mkdir(parents=True, exist_ok=True)
@@ -190,14 +191,7 @@ def run_learning(
     try:
         if pool is None:
             for algo, run in todo:
-                try:
-                    result: dict | Exception = learning_run(algo, kwargs[algo], seed + run, episodes, env_id, env_kwargs)
-                except Exception as error:
-                    future: Future = Future()
-                    future.set_exception(error)
-                    finish(algo, run, future)
-                else:
-                    finish(algo, run, result)  # type: ignore[arg-type]
+                finish(algo, run, lambda a=algo, r=run: learning_run(a, kwargs[a], seed + r, episodes, env_id, env_kwargs))
         else:
             futures = {
                 pool.submit(learning_run, algo, kwargs[algo], seed + run, episodes, env_id, env_kwargs): (algo, run)
@@ -207,7 +201,7 @@ def run_learning(
             while pending:
                 finished, pending = wait(pending, return_when="FIRST_COMPLETED")
                 for future in finished:
-                    finish(*futures[future], future)
+                    finish(*futures[future], future.result)
     finally:
         if bar is not None:
             bar.close()

@@ -112,11 +112,14 @@ def run_optimisation(
         except ImportError:
             bar = None
 
+    # local workers: repeats processes per study, as many studies as the workers allow; Dask: all at once
+    concurrent = len(todo) if executor is not None else max(1, workers // preset.repeats)
+    local_workers = max(1, min(workers, preset.repeats)) if concurrent > 1 else workers
+
     def one(algo: str, run: int) -> None:
         ga, fitness, metadata = study(algo, run, preset, kwargs[algo], seed)
         folder = optimise_run_dir(output, algo, run)
         checkpoint = folder / "checkpoint.jsonl"
-        local_workers = max(1, min(workers, preset.repeats)) if concurrent > 1 else workers
         result = gega.run(
             ga,
             fitness.as_fitness(),
@@ -130,7 +133,6 @@ def run_optimisation(
         )
         result.save(folder / "result.json")
 
-    concurrent = len(todo) if executor is not None else max(1, workers // preset.repeats)
     stop = threading.Event()
 
     def poll() -> None:
