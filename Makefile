@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 # The CPU build of torch: installed first, so that no requirement pulls a CUDA build of several GB.
 TORCH_SPEC ?= torch==2.13.0
 
-.PHONY: install dev test test-fast lint format demo clean
+.PHONY: install dev test test-fast lint format demo docs clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -18,6 +18,10 @@ $(VENV)/.installed: $(BIN)/python pyproject.toml
 
 $(VENV)/.installed-dev: $(VENV)/.installed pyproject.toml
 	$(BIN)/pip install --quiet -e ".[extra,tests]"
+	touch $@
+
+$(VENV)/.installed-docs: $(VENV)/.installed pyproject.toml
+	$(BIN)/pip install --quiet -e ".[extra,zoo,docs]"
 	touch $@
 
 install: $(VENV)/.installed
@@ -41,5 +45,9 @@ format: dev
 demo: install
 	OMP_NUM_THREADS=1 $(BIN)/python examples/mountain_car_demo.py
 
+# The documentation site, in docs/_build/html: any Sphinx warning fails the build.
+docs: $(VENV)/.installed-docs
+	$(BIN)/sphinx-build -W --keep-going -q -b html docs docs/_build/html
+
 clean:
-	rm -rf $(VENV) build *.egg-info .pytest_cache
+	rm -rf $(VENV) build *.egg-info .pytest_cache docs/_build

@@ -1,0 +1,344 @@
+"""
+AC, CACLA, FAC and TOCLA against SB3's SAC, TD3, PPO and A2C, each trained by the RL Baselines3
+Zoo with its hyper-parameter file (the Zoo's published ones for SB3's algorithms, ours for ours), at
+one budget of environment steps and over the same seeds.
+
+``python -m sb3_tocla.zoo.comparison --output results/comparison`` runs every (algorithm, seed)
+pair as its own ``python -m sb3_tocla.zoo train`` process, ``--workers`` at a time, then writes the
+report: ``comparison.md`` (the table), ``comparison.png`` (the curves) and ``summary.json``.
+Finished runs are skipped, so the same command resumes after a stop; ``--report-only`` only
+reports. A run is finished when its ``run.json`` exists; a run that fails leaves ``<algo>.error.txt``
+and the others go on.
+
+Layout of the output folder::
+
+    comparison.json                          the settings every run shares (checked on resume)
+    runs/seed_<s>/<algo>/<env>_1/            the Zoo's log folder: monitor files, evaluations.npz,
+                                             the model and the hyper-parameters it used
+    runs/seed_<s>/<algo>/run.json            written when the run finished: its wall time
+    runs/seed_<s>/<algo>.log                 the Zoo's output
+    comparison.md, comparison.png, summary.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+import warnings
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sb3_tocla.zoo.curves import WINDOW, RunCurve, merge_episodes, return_at, solve_step, training_curve
+
+__all__ = ["ALGOS", "load_run", "main", "report", "run_all"]
+
+#: every algorithm of the comparison, ours first
+ALGOS = ("ac", "cacla", "fac", "tocla", "sac", "td3", "ppo", "a2c")
+#: the number of steps each of SB3's algorithms trains for in the Zoo's MountainCarContinuous-v0 files
+ZOO_BUDGETS = {"sac": 50_000, "td3": 300_000, "ppo": 20_000, "a2c": 100_000}
+_SETTINGS = ("env", "steps", "eval_freq", "eval_episodes")
+
+
+def _run_folder(output: Path, seed: int, algo: str) -> Path:
+    return output / "runs" / f"seed_{seed}" / algo
+
+
+def _zoo_log(run_folder: Path, env: str) -> Path:
+    return run_folder / f"{env}_1"
+
+
+def _command(settings: dict[str, Any], algo: str, seed: int, output: Path) -> list[str]:
+    return [
+        sys.executable,
+        "-m",
+        "sb3_tocla.zoo",
+        "train",
+        "--algo",
+        algo,
+        "--env",
+        settings["env"],
+        "--seed",
+        str(seed),
+        "-n",
+        str(settings["steps"]),
+        "-f",
+        str(output / "runs" / f"seed_{seed}"),
+        "--eval-freq",
+        str(settings["eval_freq"]),
+        "--eval-episodes",
+        str(settings["eval_episodes"]),
+        "--num-threads",
+        "1",
+    ]
+
+
+def _run_one(settings: dict[str, Any], algo: str, seed: int, output: Path) -> tuple[bool, float]:
+    # one Zoo training run in its own process; a stale folder of an unfinished run is removed first
+    folder = _run_folder(output, seed, algo)
+    if folder.exists():
+        shutil.rmtree(folder)
+    log = folder.parent / f"{algo}.log"
+    error = folder.parent / f"{algo}.error.txt"
+    error.unlink(missing_ok=True)
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    command = _command(settings, algo, seed, output)
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
+    start = time.perf_counter()
+    with open(log, "w") as stream:
+        completed = subprocess.run(command, stdout=stream, stderr=subprocess.STDOUT, env=env, check=False)
+    wall_time = time.perf_counter() - start
+    if completed.returncode != 0:
+        tail = log.read_text().splitlines()[-40:]
+        error.write_text(f"exit status {completed.returncode}: {' '.join(command)}\n" + "\n".join(tail) + "\n")
+        return False, wall_time
+    record = {"algo": algo, "seed": seed, **settings, "wall_time_s": wall_time, "command": command[1:]}
+    (folder / "run.json").write_text(json.dumps(record, indent=2) + "\n")
+    return True, wall_time
+
+
+def _check_settings(output: Path, settings: dict[str, Any]) -> None:
+    path = output / "comparison.json"
+    if path.exists():
+        recorded = json.loads(path.read_text())
+        different = [key for key in _SETTINGS if recorded.get(key) != settings[key]]
+        if different:
+            listed = ", ".join(f"{key}={recorded.get(key)!r} (asked {settings[key]!r})" for key in different)
+            raise SystemExit(f"{output} holds a comparison with other settings: {listed}; choose another --output")
+    else:
+        output.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(settings, indent=2) + "\n")
+
+
+def run_all(
+    output: Path, algos: Sequence[str], seeds: Sequence[int], settings: dict[str, Any], workers: int = 1, verbose: int = 1
+) -> int:
+    """
+    Train every (algorithm, seed) pair not yet finished, seed by seed, ``workers`` at a time.
+
+    :param output: the comparison's folder
+    :param algos: the Zoo names of the algorithms
+    :param seeds: the seeds
+    :param settings: ``env``, ``steps``, ``eval_freq`` and ``eval_episodes``, shared by every run
+    :param workers: runs at a time, >= 1
+    :param verbose: 0 silent, 1 one line per finished run
+    :return: the number of runs that failed
+    """
+    _check_settings(output, settings)
+    todo = [(seed, algo) for seed in seeds for algo in algos if not (_run_folder(output, seed, algo) / "run.json").exists()]
+    if verbose and len(todo) < len(seeds) * len(algos):
+        print(f"{len(seeds) * len(algos) - len(todo)} runs already finished in {output}: skipped")
+    failed = 0
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        futures = {pool.submit(_run_one, settings, algo, seed, output): (seed, algo) for seed, algo in todo}
+        for done, future in enumerate(as_completed(futures), start=1):
+            seed, algo = futures[future]
+            ok, wall_time = future.result()
+            failed += not ok
+            if verbose:
+                status = "done" if ok else f"FAILED (see {_run_folder(output, seed, algo).parent / (algo + '.error.txt')})"
+                print(f"[{done}/{len(todo)}] {algo} seed {seed}: {status} in {wall_time:.0f} s", flush=True)
+    return failed
+
+
+def _read_monitor(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    # SB3's Monitor file: a JSON comment line, the header "r,l,t", then one line per finished episode
+    lines = path.read_text().splitlines()
+    if len(lines) < 2 or not lines[1].startswith("r,l,t"):
+        raise ValueError(f"{path} is not a Monitor file of SB3 (no 'r,l,t' header)")
+    rows = [line.split(",")[:3] for line in lines[2:] if line.strip()]
+    table = np.array(rows, dtype=float).reshape(-1, 3)
+    return table[:, 0], table[:, 1].astype(np.int64), table[:, 2]
+
+
+def load_run(output: Path, seed: int, algo: str, env: str) -> dict[str, Any] | None:
+    """
+    One finished run's data: its training curve, its evaluations and its wall time.
+
+    :param output: the comparison's folder
+    :param seed: the seed
+    :param algo: the Zoo name of the algorithm
+    :param env: the environment id
+    :return: ``curve`` (:class:`RunCurve`), ``eval_steps``, ``eval_returns`` (the mean return of
+        each evaluation), ``wall_time_s``; None if the run has not finished
+    """
+    folder = _run_folder(output, seed, algo)
+    if not (folder / "run.json").exists():
+        return None
+    record = json.loads((folder / "run.json").read_text())
+    log = _zoo_log(folder, env)
+    episodes = []
+    for monitor in sorted(log.glob("*.monitor.csv")):
+        episodes.append(_read_monitor(monitor))
+    evaluations = np.load(log / "evaluations.npz")
+    return {
+        "curve": merge_episodes(episodes),
+        "eval_steps": np.asarray(evaluations["timesteps"], dtype=np.int64),
+        "eval_returns": np.asarray(evaluations["results"], dtype=float).mean(axis=1),
+        "wall_time_s": float(record["wall_time_s"]),
+    }
+
+
+def _eval_at(run: dict[str, Any], budget: int) -> float:
+    # the last evaluation within the budget
+    within = np.flatnonzero(run["eval_steps"] <= budget)
+    return float(run["eval_returns"][within[-1]]) if within.size else float("nan")
+
+
+def _mean_std(values: Sequence[float]) -> str:
+    values = np.asarray(values, dtype=float)
+    values = values[~np.isnan(values)]
+    if values.size == 0:
+        return "-"
+    return f"{values.mean():.1f} ± {values.std():.1f}"
+
+
+def report(output: Path, budgets: Sequence[int] | None = None, solved_return: float | None = None) -> dict[str, Any]:
+    """
+    The comparison's table, plot and summary, from the finished runs in ``output``.
+
+    :param output: the comparison's folder
+    :param budgets: the step budgets of the table's columns (default: 20,000 and the runs' steps)
+    :param solved_return: the return that counts as solved (default: the environment's
+        ``reward_threshold``)
+    :return: the summary written to ``summary.json``
+    """
+    import gymnasium as gym
+
+    settings = json.loads((output / "comparison.json").read_text())
+    env, steps = settings["env"], int(settings["steps"])
+    budgets = sorted({min(int(b), steps) for b in (budgets or (20_000, steps))})
+    if solved_return is None:
+        solved_return = gym.spec(env).reward_threshold
+        if solved_return is None:
+            raise SystemExit(f"{env} has no reward_threshold: give --solved-return")
+    seed_folders = sorted((output / "runs").glob("seed_*"), key=lambda path: int(path.name.split("_")[1]))
+    seeds = [int(path.name.split("_")[1]) for path in seed_folders]
+    grid = np.linspace(steps / 50, steps, 50).astype(int)
+
+    rows, summary = [], {"settings": settings, "budgets": budgets, "solved_return": solved_return, "algorithms": {}}
+    curves: dict[str, np.ndarray] = {}
+    for algo in ALGOS:
+        runs = [run for seed in seeds if (run := load_run(output, seed, algo, env)) is not None]
+        if not runs:
+            continue
+        solve = [solve_step(run["curve"], solved_return) for run in runs]
+        solved = [s for s in solve if s is not None]
+        wall = np.array([run["wall_time_s"] for run in runs])
+        entry = {
+            "seeds": len(runs),
+            "training_return": {b: [return_at(run["curve"], b) for run in runs] for b in budgets},
+            "eval_return": {b: [_eval_at(run, b) for run in runs] for b in budgets},
+            "episodes": {b: [int(np.searchsorted(run["curve"].steps, b, side="right")) for run in runs] for b in budgets},
+            "solve_steps": solve,
+            "wall_time_s": wall.tolist(),
+        }
+        summary["algorithms"][algo] = entry
+        curves[algo] = np.array([training_curve(run["curve"], grid) for run in runs])
+        cells = [algo.upper(), str(len(runs))]
+        for b in budgets:
+            cells += [_mean_std(entry["training_return"][b]), _mean_std(entry["eval_return"][b])]
+        cells += [
+            f"{len(solved)} / {len(runs)}",
+            f"{np.median(solved):,.0f}" if solved else "-",
+            f"{np.median(wall):,.0f}",
+        ]
+        rows.append(cells)
+    if not rows:
+        raise SystemExit(f"no finished run in {output}")
+
+    header = ["algorithm", "seeds"]
+    for b in budgets:
+        header += [f"training return at {b:,}", f"evaluation return at {b:,}"]
+    header += [f"solved (last {WINDOW} ≥ {solved_return:g})", "steps to solve (median)", "wall time per run (s, median)"]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(cells) + " |" for cells in rows]
+    (output / "comparison.md").write_text("\n".join(lines) + "\n")
+    (output / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default) + "\n")
+    _plot(output / "comparison.png", grid, curves, env, solved_return)
+    return summary
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"not JSON serialisable: {type(value)}")
+
+
+def _plot(path: Path, grid: np.ndarray, curves: dict[str, np.ndarray], env: str, solved_return: float) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib import pyplot as plt
+
+    figure, axis = plt.subplots(figsize=(8, 5))
+    for algo, runs in curves.items():
+        with warnings.catch_warnings():  # NaN before a run's first episode ends
+            warnings.simplefilter("ignore", RuntimeWarning)
+            mean = np.nanmean(runs, axis=0)
+            low, high = np.nanpercentile(runs, 25, axis=0), np.nanpercentile(runs, 75, axis=0)
+        style = "-" if algo in ("ac", "cacla", "fac", "tocla") else "--"
+        (line,) = axis.plot(grid, mean, style, label=f"{algo.upper()} ({len(runs)} seeds)")
+        axis.fill_between(grid, low, high, color=line.get_color(), alpha=0.15)
+    axis.axhline(solved_return, color="grey", linewidth=0.8, linestyle=":")
+    axis.set_xlabel("environment steps")
+    axis.set_ylabel(f"training return (mean of the last {WINDOW} episodes)")
+    axis.set_title(f"{env}: mean over seeds, interquartile range shaded")
+    axis.legend(loc="lower right", fontsize="small")
+    figure.tight_layout()
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """
+    The command line: ``python -m sb3_tocla.zoo.comparison --output DIR [options]``.
+
+    :param argv: the arguments (default: ``sys.argv[1:]``)
+    """
+    parser = argparse.ArgumentParser(
+        prog="python -m sb3_tocla.zoo.comparison",
+        description="Our algorithms against SB3's, each trained by the RL Baselines3 Zoo at one budget of steps.",
+    )
+    parser.add_argument("--output", type=Path, required=True, help="the comparison's folder (resumed if it exists)")
+    parser.add_argument("--algos", nargs="+", choices=ALGOS, default=list(ALGOS), help="the algorithms (Zoo names)")
+    parser.add_argument("--seeds", type=_positive_int, default=10, help="seeds 0 .. N-1")
+    parser.add_argument("--env", default="MountainCarContinuous-v0", help="gymnasium environment id")
+    parser.add_argument("--steps", type=_positive_int, default=50_000, help="environment steps of every run")
+    parser.add_argument("--eval-freq", type=_positive_int, default=10_000, help="steps between evaluations")
+    parser.add_argument("--eval-episodes", type=_positive_int, default=5, help="episodes of each evaluation")
+    parser.add_argument("--workers", type=_positive_int, default=1, help="runs at a time (one process each)")
+    parser.add_argument("--budgets", type=_positive_int, nargs="+", help="the table's step budgets (default: 20000 and --steps)")
+    parser.add_argument("--solved-return", type=float, help="the return that counts as solved (default: the env's threshold)")
+    parser.add_argument("--report-only", action="store_true", help="only write the report from the finished runs")
+    args = parser.parse_args(argv)
+
+    settings = {"env": args.env, "steps": args.steps, "eval_freq": args.eval_freq, "eval_episodes": args.eval_episodes}
+    failed = 0
+    if not args.report_only:
+        failed = run_all(args.output, args.algos, range(args.seeds), settings, workers=args.workers)
+    elif not (args.output / "comparison.json").exists():
+        raise SystemExit(f"no comparison in {args.output}: run it first (without --report-only)")
+    report(args.output, args.budgets, args.solved_return)
+    print(f"wrote {args.output / 'comparison.md'}, comparison.png and summary.json")
+    if failed:
+        raise SystemExit(f"{failed} runs failed: see the <algo>.error.txt files in {args.output / 'runs'}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,114 @@
+"""
+Learning curves on a common axis of environment steps: the pure arithmetic of the comparison with
+SB3's algorithms (numpy only, no torch), so that every algorithm is measured by the same rules.
+
+A run is its training episodes in the order they ended: their returns and lengths. With several
+environments (the Zoo's A2C uses 4) the episodes of all of them are merged by the time they ended,
+and the step count at the end of an episode is the sum of the lengths of the episodes ended so far,
+which leaves out the steps of the other environments' unfinished episodes (at most n_envs - 1
+episodes' worth).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+__all__ = ["RunCurve", "merge_episodes", "return_at", "solve_step", "training_curve"]
+
+#: episodes in the moving average of the training return, as the paper's "last 10 episodes"
+WINDOW = 10
+
+
+class RunCurve:
+    """
+    One run's training episodes: their returns, lengths and the step count at the end of each.
+
+    :param returns: each episode's return, in the order the episodes ended
+    :param lengths: each episode's length in steps, > 0
+    """
+
+    def __init__(self, returns: Sequence[float], lengths: Sequence[int]) -> None:
+        self.returns = np.asarray(returns, dtype=float)
+        self.lengths = np.asarray(lengths, dtype=np.int64)
+        if self.returns.shape != self.lengths.shape or self.returns.ndim != 1:
+            raise ValueError(f"returns and lengths must be two flat sequences of one length, got {self.returns.shape} and {self.lengths.shape}")
+        if np.any(self.lengths <= 0):
+            raise ValueError("every episode length must be > 0")
+        #: the step count when each episode ended
+        self.steps = np.cumsum(self.lengths)
+
+    def __len__(self) -> int:
+        return len(self.returns)
+
+
+def merge_episodes(episodes: Sequence[tuple[Sequence[float], Sequence[int], Sequence[float]]]) -> RunCurve:
+    """
+    Merge the episodes of several environments into one run, by the time each episode ended.
+
+    :param episodes: for each environment, its episodes' (returns, lengths, end times), as SB3's
+        ``Monitor`` files record them (columns ``r``, ``l``, ``t``)
+    :return: the merged run (a stable sort: episodes that ended at the same time keep the order of
+        ``episodes``)
+    """
+    if not episodes:
+        raise ValueError("episodes is empty: a run needs at least one environment's episodes")
+    returns = np.concatenate([np.asarray(r, dtype=float) for r, _, _ in episodes])
+    lengths = np.concatenate([np.asarray(n, dtype=np.int64) for _, n, _ in episodes])
+    times = np.concatenate([np.asarray(t, dtype=float) for _, _, t in episodes])
+    order = np.argsort(times, kind="stable")
+    return RunCurve(returns[order], lengths[order])
+
+
+def return_at(run: RunCurve, budget: int, window: int = WINDOW) -> float:
+    """
+    The training return at a budget of steps: the mean return of the last ``window`` episodes that
+    ended within ``budget`` steps (fewer if fewer ended; NaN if none did).
+
+    :param run: the run
+    :param budget: the number of environment steps, > 0
+    :param window: episodes in the average, >= 1
+    :return: the mean return
+    """
+    if budget <= 0 or window < 1:
+        raise ValueError(f"budget must be > 0 and window >= 1, got budget={budget!r}, window={window!r}")
+    ended = int(np.searchsorted(run.steps, budget, side="right"))
+    if ended == 0:
+        return float("nan")
+    return float(run.returns[max(0, ended - window) : ended].mean())
+
+
+def solve_step(run: RunCurve, threshold: float, window: int = WINDOW) -> int | None:
+    """
+    The step count at which a run is first solved: the end of the first episode after which the mean
+    return of the last ``window`` episodes reaches ``threshold``. The window must be full, so no run is
+    solved before its ``window``-th episode.
+
+    :param run: the run
+    :param threshold: the return that counts as solved (gymnasium's ``reward_threshold``, 90 for
+        MountainCarContinuous-v0)
+    :param window: episodes in the average, >= 1
+    :return: the step count, or None if the run never reaches it
+    """
+    if window < 1:
+        raise ValueError(f"window must be >= 1, got {window!r}")
+    if len(run) < window:
+        return None
+    sums = np.convolve(run.returns, np.ones(window), mode="valid")
+    solved = np.flatnonzero(sums / window >= threshold)
+    if solved.size == 0:
+        return None
+    return int(run.steps[solved[0] + window - 1])
+
+
+def training_curve(run: RunCurve, grid: Sequence[int], window: int = WINDOW) -> np.ndarray:
+    """
+    :func:`return_at` at every budget of a grid, for plotting runs on one axis of steps.
+
+    :param run: the run
+    :param grid: increasing budgets of steps, each > 0
+    :param window: episodes in the average, >= 1
+    :return: one training return per budget (NaN before the first episode ends)
+    """
+    return np.array([return_at(run, int(budget), window) for budget in grid])

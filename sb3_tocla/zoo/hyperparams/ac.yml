@@ -1,0 +1,13 @@
+# AC: the RL Baselines3 Zoo's hyper-parameters (python -m sb3_tocla.zoo train --algo ac --env ENV).
+# Every constructor argument of the class can be given here; the others keep their defaults.
+
+# The paper's benchmark. Its Table III values (the class defaults, written out), 50,000 steps:
+# about the paper's 150 episodes, whose median length was 34,000 to 41,000 steps here. The 999-step
+# time limit is treated as terminal (the default), as the paper's authors did: it learns far better
+# here (docs/reproduction.md).
+MountainCarContinuous-v0:
+  n_timesteps: !!float 5e4
+  policy: 'MlpPolicy'
+  actor_learning_rate: !!float 0.0005309958359
+  critic_learning_rate: !!float 0.0008687286902
+  bootstrap_time_limits: False

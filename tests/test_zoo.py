@@ -1,0 +1,232 @@
+"""The RL Baselines3 Zoo integration: registration, the shipped hyper-parameters, train / enjoy /
+plots / Optuna through ``python -m sb3_tocla.zoo``, and the comparison with SB3's algorithms."""
+
+from __future__ import annotations
+
+import inspect
+import json
+
+import numpy as np
+import optuna
+import pytest
+import yaml
+
+from sb3_tocla import TOCLA
+from sb3_tocla.experiments.paper import TABLE_III
+from sb3_tocla.tuning.search_spaces import LEARNING_RATE_RANGE
+from sb3_tocla.zoo import ALGORITHMS, _train_args, hyperparams_file, main, register, sample_params
+from sb3_tocla.zoo import comparison
+from sb3_tocla.zoo.curves import RunCurve, merge_episodes, return_at, solve_step, training_curve
+
+ENV = "MountainCarContinuous-v0"
+# keys of a Zoo hyper-parameter entry that the Zoo itself reads, not the algorithm's constructor
+ZOO_KEYS = {"n_timesteps", "policy", "n_envs", "normalize", "env_wrapper", "frame_stack", "callback", "vec_env_wrapper"}
+
+
+def test_register_adds_our_algorithms_and_samplers():
+    import rl_zoo3
+    from rl_zoo3.hyperparams_opt import HYPERPARAMS_CONVERTER, HYPERPARAMS_SAMPLER
+
+    register()
+    register()  # twice changes nothing
+    for name, algo_class in ALGORITHMS.items():
+        assert rl_zoo3.ALGOS[name] is algo_class
+        assert callable(HYPERPARAMS_SAMPLER[name])
+        assert HYPERPARAMS_CONVERTER[name]({"a": 1}) == {"a": 1}
+    assert "sac" in rl_zoo3.ALGOS  # the Zoo's own stay
+
+
+@pytest.mark.parametrize("algo", sorted(ALGORITHMS))
+def test_hyperparameter_files_name_constructor_arguments(algo):
+    entries = yaml.safe_load(hyperparams_file(algo).read_text())
+    assert {ENV, "Pendulum-v1"} <= set(entries)
+    parameters = inspect.signature(ALGORITHMS[algo].__init__).parameters
+    for env_id, entry in entries.items():
+        unknown = set(entry) - ZOO_KEYS - set(parameters)
+        assert not unknown, f"{algo}.yml, {env_id}: not constructor arguments of {ALGORITHMS[algo].__name__}: {unknown}"
+        assert entry["n_timesteps"] > 0
+    # MountainCarContinuous-v0: the paper's Table III values, which are also the class defaults
+    for name, (mean, _) in TABLE_III[algo.upper()].items():
+        assert entries[ENV][name] == pytest.approx(mean, rel=1e-9)
+        assert parameters[name].default == pytest.approx(mean, rel=1e-9)
+    # Pendulum-v1 only cuts an endless task short: its values bootstrap there
+    assert entries["Pendulum-v1"]["bootstrap_time_limits"] is True
+
+
+def test_hyperparameters_file_rejects_unknown_algo():
+    with pytest.raises(ValueError, match="algo must be one of"):
+        hyperparams_file("sac")
+
+
+def test_train_reads_our_file_unless_told_otherwise():
+    args = ["--algo", "tocla", "--env", ENV]
+    assert _train_args(args) == [*args, "--conf-file", str(hyperparams_file("tocla"))]
+    assert _train_args(["--algo=cacla"])[-1] == str(hyperparams_file("cacla"))
+    own = ["--algo", "tocla", "-conf", "mine.yml"]
+    assert _train_args(own) == own
+    assert _train_args(["--algo", "sac", "--env", ENV]) == ["--algo", "sac", "--env", ENV]
+
+
+def test_sampler_draws_the_paper_search_space():
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0))
+    low, high = LEARNING_RATE_RANGE
+    for _ in range(20):
+        trial = study.ask()
+        params = sample_params("tocla", trial, 1, 1, {})
+        assert set(params) == {"actor_learning_rate", "critic_learning_rate", "td_lambda"}
+        assert low <= params["actor_learning_rate"] <= high and low <= params["critic_learning_rate"] <= high
+        assert 0.0 <= params["td_lambda"] <= 1.0
+        study.tell(trial, 0.0)
+    assert set(sample_params("cacla", study.ask(), 1, 1, {})) == {"actor_learning_rate", "critic_learning_rate"}
+
+
+def test_unknown_script_is_named(capsys):
+    with pytest.raises(SystemExit, match="unknown script 'trian': choose one of train, enjoy"):
+        main(["trian", "--algo", "tocla"])
+    main(["--help"])
+    assert "python -m sb3_tocla.zoo" in capsys.readouterr().out
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    # two Zoo training runs of TOCLA with one seed, and one with another
+    folders = []
+    for seed in (3, 3, 4):
+        folder = tmp_path_factory.mktemp("zoo")
+        main(["train", "--algo", "tocla", "--env", ENV, "-n", "1200", "-f", str(folder), "--seed", str(seed), "--eval-freq", "600", "--eval-episodes", "1"])
+        folders.append(folder)
+    return folders
+
+
+def test_train_saves_as_the_zoo_does(trained):
+    run = trained[0] / "tocla" / f"{ENV}_1"
+    model = TOCLA.load(run / f"{ENV}.zip")
+    assert model.num_timesteps == 1200
+    # the shipped file's values reached the model
+    entry = yaml.safe_load(hyperparams_file("tocla").read_text())[ENV]
+    assert model.critic_learning_rate == pytest.approx(entry["critic_learning_rate"])
+    assert model.td_lambda == pytest.approx(entry["td_lambda"])
+    saved = dict(yaml.load((run / ENV / "config.yml").read_text(), Loader=yaml.UnsafeLoader))
+    assert saved["critic_learning_rate"] == pytest.approx(entry["critic_learning_rate"])
+    assert (run / "0.monitor.csv").exists() and (run / "evaluations.npz").exists()
+    action, _ = model.predict(np.zeros(2, dtype=np.float32), deterministic=True)
+    assert action.shape == (1,)
+
+
+def test_zoo_seed_makes_runs_repeatable(trained):
+    params = [TOCLA.load(folder / "tocla" / f"{ENV}_1" / f"{ENV}.zip").policy.state_dict() for folder in trained]
+    for name in params[0]:
+        assert np.array_equal(params[0][name].numpy(), params[1][name].numpy()), name
+    assert any(not np.array_equal(params[0][name].numpy(), params[2][name].numpy()) for name in params[0])
+
+
+def test_enjoy_and_plots_run_on_our_logs(trained, tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("MPLBACKEND", "Agg")
+    main(["enjoy", "--algo", "tocla", "--env", ENV, "-f", str(trained[0]), "--no-render", "-n", "200", "--seed", "0"])
+    assert f"Loading {trained[0]}" in capsys.readouterr().out
+    output = tmp_path / "post"
+    main(["all_plots", "--algos", "tocla", "--env", ENV, "-f", str(trained[0]), "--no-display", "-o", str(output)])
+    assert (tmp_path / "post.pkl").exists()
+    main(["plot_train", "--algo", "tocla", "--env", ENV, "-f", str(trained[0]), "-w", "1"])
+
+
+def test_zoo_optuna_tunes_our_algorithm(tmp_path, capsys):
+    main(
+        ["train", "--algo", "fac", "--env", ENV, "-optimize", "--n-trials", "2", "-n", "600", "--n-evaluations", "1",
+         "--eval-episodes", "1", "--sampler", "random", "--pruner", "none", "-f", str(tmp_path), "--seed", "0", "--no-optim-plots"]
+    )  # fmt: skip
+    out = capsys.readouterr().out
+    assert "Number of finished trials:  2" in out
+    assert "td_lambda" in out.split("Best trial:")[1]
+    assert list((tmp_path / "fac").glob("report_*.csv"))
+
+
+# ----------------------------------------------------------------------------- learning curves
+
+
+def test_run_curve_steps_and_validation():
+    run = RunCurve([1.0, 2.0, 3.0], [10, 20, 30])
+    assert run.steps.tolist() == [10, 30, 60] and len(run) == 3
+    with pytest.raises(ValueError, match="one length"):
+        RunCurve([1.0], [1, 2])
+    with pytest.raises(ValueError, match="> 0"):
+        RunCurve([1.0], [0])
+
+
+def test_merge_episodes_orders_by_end_time():
+    run = merge_episodes([([1.0, 3.0], [5, 5], [1.0, 3.0]), ([2.0], [7], [2.0]), ([], [], [])])
+    assert run.returns.tolist() == [1.0, 2.0, 3.0]
+    assert run.steps.tolist() == [5, 12, 17]
+    with pytest.raises(ValueError, match="empty"):
+        merge_episodes([])
+
+
+def test_return_at_averages_the_episodes_within_the_budget():
+    run = RunCurve(np.arange(12.0), [10] * 12)  # episode k ends at 10 (k + 1)
+    assert np.isnan(return_at(run, 9))
+    assert return_at(run, 10) == 0.0
+    assert return_at(run, 35) == pytest.approx(np.mean([0.0, 1.0, 2.0]))
+    assert return_at(run, 120) == pytest.approx(np.mean(np.arange(2.0, 12.0)))
+    assert return_at(run, 10_000, window=2) == pytest.approx(10.5)
+    with pytest.raises(ValueError, match="budget"):
+        return_at(run, 0)
+    assert training_curve(run, [9, 10, 120])[1:].tolist() == [0.0, pytest.approx(6.5)]
+
+
+def test_solve_step_needs_a_full_window_at_the_threshold():
+    returns = [0.0] * 5 + [95.0] * 12
+    run = RunCurve(returns, [100] * len(returns))
+    # nine 95s and a 0 average 85.5: the mean of the last 10 reaches 90 only when all ten are 95s,
+    # after the 15th episode, at 1,500 steps
+    assert solve_step(run, 90.0) == 1500
+    assert solve_step(run, 96.0) is None
+    assert solve_step(RunCurve([100.0] * 9, [1] * 9), 90.0) is None  # fewer than 10 episodes
+    assert solve_step(RunCurve([100.0] * 9, [1] * 9), 90.0, window=1) == 1
+
+
+# ----------------------------------------------------------------------------- the comparison
+
+
+@pytest.mark.slow
+def test_comparison_runs_reports_and_resumes(tmp_path, capsys):
+    output = tmp_path / "cmp"
+    args = ["--output", str(output), "--algos", "tocla", "a2c", "--seeds", "1", "--steps", "1500", "--eval-freq", "500",
+            "--eval-episodes", "1", "--workers", "2", "--budgets", "1000", "1500"]  # fmt: skip
+    comparison.main(args)
+    table = (output / "comparison.md").read_text().splitlines()
+    assert table[0].startswith("| algorithm | seeds | training return at 1,000 | evaluation return at 1,000 |")
+    assert [row.split(" | ")[0] for row in table[2:]] == ["| TOCLA", "| A2C"]
+    summary = json.loads((output / "summary.json").read_text())
+    tocla = summary["algorithms"]["tocla"]
+    assert tocla["seeds"] == 1 and len(tocla["wall_time_s"]) == 1
+    # the table's cells are the curves' numbers: TOCLA's training return at 1,500 steps
+    run = comparison.load_run(output, 0, "tocla", "MountainCarContinuous-v0")
+    assert tocla["training_return"]["1500"][0] == pytest.approx(return_at(run["curve"], 1500))
+    assert run["eval_steps"].tolist() == [500, 1000, 1500]
+    assert (output / "comparison.png").stat().st_size > 0
+    # a second run skips both and reports again
+    capsys.readouterr()
+    comparison.main(args)
+    assert "2 runs already finished" in capsys.readouterr().out
+    # other settings in the same folder are refused, by name
+    with pytest.raises(SystemExit, match="steps=1500"):
+        comparison.main([*args[:6], "--steps", "2000"])
+
+
+def test_comparison_records_a_failing_run(tmp_path):
+    # our hyper-parameter files have no entry for CartPole-v1: the Zoo stops with an error
+    output = tmp_path / "cmp"
+    settings = {"env": "CartPole-v1", "steps": 100, "eval_freq": 50, "eval_episodes": 1}
+    assert comparison.run_all(output, ["tocla"], [0], settings, verbose=0) == 1
+    error = (output / "runs" / "seed_0" / "tocla.error.txt").read_text()
+    assert "Hyperparameters not found" in error
+    assert not (output / "runs" / "seed_0" / "tocla" / "run.json").exists()
+    with pytest.raises(SystemExit, match="no finished run"):
+        comparison.report(output, solved_return=0.0)
+
+
+def test_comparison_report_only_needs_a_comparison(tmp_path):
+    with pytest.raises(SystemExit, match="no comparison in"):
+        comparison.main(["--output", str(tmp_path), "--report-only"])
+    with pytest.raises(SystemExit):
+        comparison.main(["--output", str(tmp_path), "--seeds", "0"])
