@@ -1,9 +1,11 @@
 """Actor rules as per-sample weights on 0.5 ||mu(S) - A||^2: pure numpy, no torch.
 
 Both actor rules of the paper move the mean mu(S) toward the action A that was taken:
+
 - the policy gradient of AC and FAC, -delta * log N(A; mu(S), sigma^2), has the gradient of
   (delta / sigma^2) * 0.5 ||mu(S) - A||^2 with respect to mu;
 - CACLA (and TOCLA) take one step on 0.5 ||mu(S) - A||^2 when delta > 0, whatever its size.
+
 So an actor rule is a weight per sample, and the online loop takes one optimiser step on their mean.
 """
 

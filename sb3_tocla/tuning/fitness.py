@@ -16,12 +16,12 @@ ROUNDING_MARGIN = 1e-9
 
 def area_to_best(runs: Sequence[Sequence[float]], best: float = 100.0) -> float:
     """
-    The area between the best possible return and the mean learning curve (Equ. 16), to minimise:
+    The area between the best possible return and the mean learning curve (Equ. 16), to minimise::
 
         fitness = sum_{e=1}^{E} | B - (1/n) sum_{i=1}^{n} R_{i,e} |
 
     with R_{i,e} the return of episode e in learning run i. The authors' code averaged the per-run
-    sums of |B - R_{i,e}| instead, which by the triangle inequality is >= this value: runs that
+    sums of ``|B - R_{i,e}|`` instead, which by the triangle inequality is >= this value: runs that
     miss B on opposite sides cancel here and not there.
 
     :param runs: the n learning runs, each the list of its E episode returns (the same E for all)
@@ -44,15 +44,15 @@ def area_lower_bound(runs: Sequence[Sequence[float]], repeats: int, episodes: in
     A lower bound of Equ. 16 from learning runs cut short, valid when no return exceeds B.
 
     When every R_{i,e} <= B, each term of Equ. 16 is B - mean_i R_{i,e} >= 0, so the fitness is
-    (1/n) sum_i sum_e (B - R_{i,e}), a sum of non-negative terms: the episodes run so far give
+    (1/n) sum_i sum_e (B - R_{i,e}), a sum of non-negative terms: the episodes run so far give::
 
         fitness >= (1/n) sum_i sum_{e <= k_i} (B - R_{i,e})
 
     whatever the episodes not run return (as long as they do not exceed B either). A single run
     bounds the fitness on its own (the other runs' terms are >= 0). The value returned is that sum
-    (``math.fsum``, correctly rounded) times (1 - m) less 2 m E |B|, with m = :data:`ROUNDING_MARGIN`:
+    (``math.fsum``, correctly rounded) times (1 - m) less ``2 m E |B|``, with m = :data:`ROUNDING_MARGIN`:
     the rounding errors of :func:`area_to_best` and of this sum are below (n + log2 E + 8) 2^-53
-    (fitness + 2 E |B|) (using |B| + |R| <= (B - R) + 2|B|), far below that margin for any n + E
+    ``(fitness + 2 E |B|)`` (using ``|B| + |R| <= (B - R) + 2|B|``), far below that margin for any n + E
     under a million, so ``area_to_best(full runs) >= area_lower_bound(their beginnings)`` holds in
     floating point, not only on paper. It grows with every episode added (each term is >= 0 and
     every operation rounds monotonically).
