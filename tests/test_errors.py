@@ -55,6 +55,19 @@ def test_bad_forward_td_parameters(algo, kwargs, match):
         algo("MlpPolicy", MoveToTarget(), **kwargs)
 
 
+@pytest.mark.parametrize("space", [
+    gym.spaces.Box(-np.inf, np.inf, shape=(1,), dtype=np.float32),
+    gym.spaces.Box(np.array([-1.0, -np.inf], dtype=np.float32), np.ones(2, dtype=np.float32)),
+    gym.spaces.Box(-1.0, 1.0, shape=(2, 3), dtype=np.float32),
+])  # fmt: skip
+def test_unbounded_or_multidimensional_action_space_refused(space):
+    env = MoveToTarget()
+    env.action_space = space
+    # SB3's BaseAlgorithm refuses infinite bounds first (an AssertionError), ours the rest
+    with pytest.raises((ValueError, AssertionError), match="finite"):
+        TOCLA("MlpPolicy", env)
+
+
 def test_image_observation_refused():
     env = MoveToTarget()
     env.observation_space = gym.spaces.Box(0, 255, shape=(4, 4, 3), dtype=np.uint8)

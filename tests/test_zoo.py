@@ -14,8 +14,7 @@ import yaml
 from sb3_tocla import TOCLA
 from sb3_tocla.experiments.paper import TABLE_III
 from sb3_tocla.tuning.search_spaces import LEARNING_RATE_RANGE
-from sb3_tocla.zoo import ALGORITHMS, _train_args, hyperparams_file, main, register, sample_params
-from sb3_tocla.zoo import comparison
+from sb3_tocla.zoo import ALGORITHMS, _train_args, comparison, hyperparams_file, main, register, sample_params
 from sb3_tocla.zoo.curves import RunCurve, merge_episodes, return_at, solve_step, training_curve
 
 ENV = "MountainCarContinuous-v0"
@@ -93,7 +92,25 @@ def trained(tmp_path_factory):
     folders = []
     for seed in (3, 3, 4):
         folder = tmp_path_factory.mktemp("zoo")
-        main(["train", "--algo", "tocla", "--env", ENV, "-n", "1200", "-f", str(folder), "--seed", str(seed), "--eval-freq", "600", "--eval-episodes", "1"])
+        main(
+            [
+                "train",
+                "--algo",
+                "tocla",
+                "--env",
+                ENV,
+                "-n",
+                "1200",
+                "-f",
+                str(folder),
+                "--seed",
+                str(seed),
+                "--eval-freq",
+                "600",
+                "--eval-episodes",
+                "2",
+            ]
+        )
         folders.append(folder)
     return folders
 
@@ -131,10 +148,9 @@ def test_enjoy_and_plots_run_on_our_logs(trained, tmp_path, capsys, monkeypatch)
 
 
 def test_zoo_optuna_tunes_our_algorithm(tmp_path, capsys):
-    main(
-        ["train", "--algo", "fac", "--env", ENV, "-optimize", "--n-trials", "2", "-n", "600", "--n-evaluations", "1",
-         "--eval-episodes", "1", "--sampler", "random", "--pruner", "none", "-f", str(tmp_path), "--seed", "0", "--no-optim-plots"]
-    )  # fmt: skip
+    optimise = ["-optimize", "--n-trials", "2", "--n-evaluations", "1", "--sampler", "random", "--pruner", "none"]
+    run = ["-n", "600", "--eval-episodes", "1", "-f", str(tmp_path), "--seed", "0", "--no-optim-plots"]
+    main(["train", "--algo", "fac", "--env", ENV, *optimise, *run])
     out = capsys.readouterr().out
     assert "Number of finished trials:  2" in out
     assert "td_lambda" in out.split("Best trial:")[1]
@@ -147,7 +163,7 @@ def test_zoo_optuna_tunes_our_algorithm(tmp_path, capsys):
 def test_run_curve_steps_and_validation():
     run = RunCurve([1.0, 2.0, 3.0], [10, 20, 30])
     assert run.steps.tolist() == [10, 30, 60] and len(run) == 3
-    with pytest.raises(ValueError, match="one length"):
+    with pytest.raises(ValueError, match="of one length"):
         RunCurve([1.0], [1, 2])
     with pytest.raises(ValueError, match="> 0"):
         RunCurve([1.0], [0])

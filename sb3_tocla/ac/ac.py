@@ -21,7 +21,7 @@ class AC(OnlineActorCritic):
     One-step actor-critic (Sutton and Barto, 2018, section 13.5), as in the TOCLA paper.
 
     Every step, with delta_t = R_{t+1} + gamma V(S_{t+1}) - V(S_t) (V(S_{t+1}) = 0 at a termination,
-    bootstrapped at a time-limit truncation):
+    and by default at a time-limit truncation too; bootstrapped there with ``bootstrap_time_limits=True``):
 
     - critic: one step on 0.5 delta_t^2, the target held fixed;
     - actor: one step on -delta_t log N(A_t; mu(S_t), sigma^2), delta_t held fixed.

@@ -183,6 +183,14 @@ class OnlineActorCritic(BaseAlgorithm):
             raise ValueError(
                 f"{type(self).__name__} needs a continuous action space (gymnasium.spaces.Box), got {self.action_space}"
             )
+        if self.env is not None and (
+            len(self.action_space.shape) != 1
+            or not np.all(np.isfinite(self.action_space.low) & np.isfinite(self.action_space.high))
+        ):
+            # the actor's mean is squashed into the bounds, and the policy's head is a flat vector
+            raise ValueError(
+                f"{type(self).__name__} needs a one-dimensional Box action space with finite bounds, got {self.action_space}"
+            )
         if self.env is not None and not (
             isinstance(self.observation_space, spaces.Box) and len(self.observation_space.shape) == 1
         ):

@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_tocla.zoo.curves import WINDOW, RunCurve, merge_episodes, return_at, solve_step, training_curve
+from sb3_tocla.zoo.curves import WINDOW, merge_episodes, return_at, solve_step, training_curve
 
 __all__ = ["ALGOS", "load_run", "main", "report", "run_all"]
 
@@ -247,6 +247,7 @@ def report(output: Path, budgets: Sequence[int] | None = None, solved_return: fl
         for b in budgets:
             cells += [_mean_std(entry["training_return"][b]), _mean_std(entry["eval_return"][b])]
         cells += [
+            f"{np.median(entry['episodes'][budgets[-1]]):.0f}",
             f"{len(solved)} / {len(runs)}",
             f"{np.median(solved):,.0f}" if solved else "-",
             f"{np.median(wall):,.0f}",
@@ -258,7 +259,12 @@ def report(output: Path, budgets: Sequence[int] | None = None, solved_return: fl
     header = ["algorithm", "seeds"]
     for b in budgets:
         header += [f"training return at {b:,}", f"evaluation return at {b:,}"]
-    header += [f"solved (last {WINDOW} ≥ {solved_return:g})", "steps to solve (median)", "wall time per run (s, median)"]
+    header += [
+        f"episodes in {budgets[-1]:,} steps (median)",
+        f"solved (last {WINDOW} ≥ {solved_return:g})",
+        "steps to solve (median)",
+        "wall time per run (s, median)",
+    ]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     lines += ["| " + " | ".join(cells) + " |" for cells in rows]
     (output / "comparison.md").write_text("\n".join(lines) + "\n")
@@ -323,7 +329,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--eval-freq", type=_positive_int, default=10_000, help="steps between evaluations")
     parser.add_argument("--eval-episodes", type=_positive_int, default=5, help="episodes of each evaluation")
     parser.add_argument("--workers", type=_positive_int, default=1, help="runs at a time (one process each)")
-    parser.add_argument("--budgets", type=_positive_int, nargs="+", help="the table's step budgets (default: 20000 and --steps)")
+    parser.add_argument(
+        "--budgets", type=_positive_int, nargs="+", help="the table's step budgets (default: 20000 and --steps)"
+    )
     parser.add_argument("--solved-return", type=float, help="the return that counts as solved (default: the env's threshold)")
     parser.add_argument("--report-only", action="store_true", help="only write the report from the finished runs")
     args = parser.parse_args(argv)

@@ -33,7 +33,9 @@ class RunCurve:
         self.returns = np.asarray(returns, dtype=float)
         self.lengths = np.asarray(lengths, dtype=np.int64)
         if self.returns.shape != self.lengths.shape or self.returns.ndim != 1:
-            raise ValueError(f"returns and lengths must be two flat sequences of one length, got {self.returns.shape} and {self.lengths.shape}")
+            raise ValueError(
+                f"returns and lengths must be flat and of one length, got {self.returns.shape} and {self.lengths.shape}"
+            )
         if np.any(self.lengths <= 0):
             raise ValueError("every episode length must be > 0")
         #: the step count when each episode ended
