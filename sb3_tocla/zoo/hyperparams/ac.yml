@@ -11,3 +11,13 @@ MountainCarContinuous-v0:
   actor_learning_rate: !!float 0.0005309958359
   critic_learning_rate: !!float 0.0008687286902
   bootstrap_time_limits: False
+
+# Pendulum-v1: the best genome of one GEGA study (docs/zoo.md#pendulum-tuning): population 8, 20
+# generations, 2 learning runs of 50 episodes (10,000 steps) per genome; its mean return per episode was
+# -1172, so nothing learned at that budget. The 200-step limit only cuts the task short: bootstrap.
+Pendulum-v1:
+  n_timesteps: !!float 2e4
+  policy: 'MlpPolicy'
+  actor_learning_rate: !!float 1.602756769e-06
+  critic_learning_rate: !!float 0.0007205251652
+  bootstrap_time_limits: True

@@ -11,3 +11,13 @@ MountainCarContinuous-v0:
   actor_learning_rate: !!float 0.004333557417
   critic_learning_rate: !!float 0.0007373596187
   bootstrap_time_limits: False
+
+# Pendulum-v1: the best genome of one GEGA study (docs/zoo.md#pendulum-tuning): population 8, 20
+# generations, 2 learning runs of 50 episodes (10,000 steps) per genome; its mean return per episode was
+# -1178, so nothing learned at that budget. The 200-step limit only cuts the task short: bootstrap.
+Pendulum-v1:
+  n_timesteps: !!float 2e4
+  policy: 'MlpPolicy'
+  actor_learning_rate: !!float 0.012002391
+  critic_learning_rate: !!float 1.032030425e-06
+  bootstrap_time_limits: True

@@ -12,3 +12,14 @@ MountainCarContinuous-v0:
   critic_learning_rate: !!float 0.001266006463
   td_lambda: !!float 0.0413122279
   bootstrap_time_limits: False
+
+# Pendulum-v1: the best genome of one GEGA study (docs/zoo.md#pendulum-tuning): population 8, 20
+# generations, 2 learning runs of 50 episodes (10,000 steps) per genome; its mean return per episode was
+# -1160, so nothing learned at that budget. The 200-step limit only cuts the task short: bootstrap.
+Pendulum-v1:
+  n_timesteps: !!float 2e4
+  policy: 'MlpPolicy'
+  actor_learning_rate: !!float 7.555759102e-06
+  critic_learning_rate: !!float 0.002254872933
+  td_lambda: !!float 0.8764842308
+  bootstrap_time_limits: True
