@@ -246,3 +246,22 @@ def test_comparison_report_only_needs_a_comparison(tmp_path):
         comparison.main(["--output", str(tmp_path), "--report-only"])
     with pytest.raises(SystemExit):
         comparison.main(["--output", str(tmp_path), "--seeds", "0"])
+
+
+def test_committed_comparison_regenerates_its_table(tmp_path):
+    # the report is a function of the committed data alone: monitor files, evaluations, run.json
+    import shutil
+    from pathlib import Path
+
+    committed = Path(__file__).parent.parent / "results" / "comparison"
+    shutil.copy(committed / "comparison.json", tmp_path / "comparison.json")
+    kept = 0
+    for path in (committed / "runs").rglob("*"):
+        if path.name == "run.json" or path.name == "evaluations.npz" or path.name.endswith(".monitor.csv"):
+            target = tmp_path / path.relative_to(committed)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy(path, target)
+            kept += 1
+    assert kept >= 3 * len(list((committed / "runs").rglob("run.json"))) > 0
+    comparison.report(tmp_path)
+    assert (tmp_path / "comparison.md").read_text() == (committed / "comparison.md").read_text()
