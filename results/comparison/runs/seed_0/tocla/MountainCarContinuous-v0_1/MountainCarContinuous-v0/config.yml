@@ -1,0 +1,13 @@
+!!python/object/apply:collections.OrderedDict
+- - - actor_learning_rate
+    - 0.00259986294
+  - - bootstrap_time_limits
+    - false
+  - - critic_learning_rate
+    - 0.001125209337
+  - - n_timesteps
+    - 50000.0
+  - - policy
+    - MlpPolicy
+  - - td_lambda
+    - 0.5306405172

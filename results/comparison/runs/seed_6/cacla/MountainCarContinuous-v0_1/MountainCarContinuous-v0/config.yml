@@ -1,0 +1,11 @@
+!!python/object/apply:collections.OrderedDict
+- - - actor_learning_rate
+    - 0.004333557417
+  - - bootstrap_time_limits
+    - false
+  - - critic_learning_rate
+    - 0.0007373596187
+  - - n_timesteps
+    - 50000.0
+  - - policy
+    - MlpPolicy

@@ -1,0 +1,11 @@
+!!python/object/apply:collections.OrderedDict
+- - - actor_learning_rate
+    - 0.0005309958359
+  - - bootstrap_time_limits
+    - false
+  - - critic_learning_rate
+    - 0.0008687286902
+  - - n_timesteps
+    - 50000.0
+  - - policy
+    - MlpPolicy

@@ -1,0 +1,13 @@
+!!python/object/apply:collections.OrderedDict
+- - - actor_learning_rate
+    - 0.001369217032
+  - - bootstrap_time_limits
+    - false
+  - - critic_learning_rate
+    - 0.001266006463
+  - - n_timesteps
+    - 50000.0
+  - - policy
+    - MlpPolicy
+  - - td_lambda
+    - 0.0413122279
