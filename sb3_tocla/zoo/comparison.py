@@ -304,7 +304,7 @@ def _plot(path: Path, grid: np.ndarray, curves: dict[str, np.ndarray], env: str,
     plt.close(figure)
 
 
-def _positive_int(text: str) -> int:
+def positive_int(text: str) -> int:
     value = int(text)
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
@@ -323,14 +323,14 @@ def main(argv: Sequence[str] | None = None) -> None:
     )
     parser.add_argument("--output", type=Path, required=True, help="the comparison's folder (resumed if it exists)")
     parser.add_argument("--algos", nargs="+", choices=ALGOS, default=list(ALGOS), help="the algorithms (Zoo names)")
-    parser.add_argument("--seeds", type=_positive_int, default=10, help="seeds 0 .. N-1")
+    parser.add_argument("--seeds", type=positive_int, default=10, help="seeds 0 .. N-1")
     parser.add_argument("--env", default="MountainCarContinuous-v0", help="gymnasium environment id")
-    parser.add_argument("--steps", type=_positive_int, default=50_000, help="environment steps of every run")
-    parser.add_argument("--eval-freq", type=_positive_int, default=10_000, help="steps between evaluations")
-    parser.add_argument("--eval-episodes", type=_positive_int, default=5, help="episodes of each evaluation")
-    parser.add_argument("--workers", type=_positive_int, default=1, help="runs at a time (one process each)")
+    parser.add_argument("--steps", type=positive_int, default=50_000, help="environment steps of every run")
+    parser.add_argument("--eval-freq", type=positive_int, default=10_000, help="steps between evaluations")
+    parser.add_argument("--eval-episodes", type=positive_int, default=5, help="episodes of each evaluation")
+    parser.add_argument("--workers", type=positive_int, default=1, help="runs at a time (one process each)")
     parser.add_argument(
-        "--budgets", type=_positive_int, nargs="+", help="the table's step budgets (default: 20000 and --steps)"
+        "--budgets", type=positive_int, nargs="+", help="the table's step budgets (default: 20000 and --steps)"
     )
     parser.add_argument("--solved-return", type=float, help="the return that counts as solved (default: the env's threshold)")
     parser.add_argument("--report-only", action="store_true", help="only write the report from the finished runs")
