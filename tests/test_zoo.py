@@ -265,3 +265,12 @@ def test_committed_comparison_regenerates_its_table(tmp_path):
     assert kept >= 3 * len(list((committed / "runs").rglob("run.json"))) > 0
     comparison.report(tmp_path)
     assert (tmp_path / "comparison.md").read_text() == (committed / "comparison.md").read_text()
+
+
+def test_docs_show_the_committed_comparison_table():
+    from pathlib import Path
+
+    root = Path(__file__).parent.parent
+    table = (root / "results" / "comparison" / "comparison.md").read_text().splitlines()
+    page = (root / "docs" / "comparison.md").read_text().splitlines()
+    assert table and all(line in page for line in table), "docs/comparison.md does not show results/comparison/comparison.md"
