@@ -226,7 +226,7 @@ def test_comparison_runs_reports_and_resumes(tmp_path, capsys):
     assert "2 runs already finished" in capsys.readouterr().out
     # other settings in the same folder are refused, by name
     with pytest.raises(SystemExit, match="steps=1500"):
-        comparison.main([*args[:6], "--steps", "2000"])
+        comparison.main([*args[:7], "--steps", "2000"])
 
 
 def test_comparison_records_a_failing_run(tmp_path):
