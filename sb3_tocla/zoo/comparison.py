@@ -292,7 +292,7 @@ def _plot(path: Path, grid: np.ndarray, curves: dict[str, np.ndarray], env: str,
             mean = np.nanmean(runs, axis=0)
             low, high = np.nanpercentile(runs, 25, axis=0), np.nanpercentile(runs, 75, axis=0)
         style = "-" if algo in ("ac", "cacla", "fac", "tocla") else "--"
-        (line,) = axis.plot(grid, mean, style, label=f"{algo.upper()} ({len(runs)} seeds)")
+        (line,) = axis.plot(grid, mean, style, label=f"{algo.upper()} ({len(runs)} seed{'s' if len(runs) != 1 else ''})")
         axis.fill_between(grid, low, high, color=line.get_color(), alpha=0.15)
     axis.axhline(solved_return, color="grey", linewidth=0.8, linestyle=":")
     axis.set_xlabel("environment steps")
