@@ -1,0 +1,19 @@
+!!python/object/apply:collections.OrderedDict
+- - - batch_size
+    - 256
+  - - gradient_steps
+    - 1
+  - - learning_rate
+    - 0.001
+  - - n_timesteps
+    - 300000
+  - - noise_std
+    - 0.5
+  - - noise_type
+    - ornstein-uhlenbeck
+  - - policy
+    - MlpPolicy
+  - - policy_kwargs
+    - dict(net_arch=[400, 300])
+  - - train_freq
+    - 1
