@@ -63,9 +63,9 @@ def test_actor_learns_only_at_episode_ends(algo):
     assert model._n_actor_updates > 0 and len(model._actor_replay) >= 290
 
 
-@pytest.mark.parametrize("algo", [CACLA, TOCLA])
-def test_replay_actor_learns_move_to_target(algo):
-    # episodes of 10 steps: 20 replay steps of 32 samples per episode is plenty (and keeps the test quick).
+def replay_return_on_move_to_target(algo, **replay) -> float:
+    # the mean return of 50 deterministic episodes after 3,000 steps of learning with replay.
+    # Episodes of 10 steps: 20 replay steps of 32 samples per episode is plenty (and keeps the test quick).
     # MoveToTarget's time limit only cuts an endless task short: bootstrapping is the right treatment
     model = algo(
         "MlpPolicy",
@@ -75,10 +75,16 @@ def test_replay_actor_learns_move_to_target(algo):
         policy_kwargs=SMALL_NET,
         replay_gradient_steps=20,
         bootstrap_time_limits=True,
-        **REPLAY,
+        **replay,
     )
     model.learn(3000)
     after, _ = evaluate_policy(model, Monitor(MoveToTarget()), n_eval_episodes=50, deterministic=True)
+    return after
+
+
+@pytest.mark.parametrize("algo", [CACLA, TOCLA])
+def test_replay_actor_learns_move_to_target(algo):
+    after = replay_return_on_move_to_target(algo, **REPLAY)
     assert after > -1.2, f"{algo.__name__} return {after:.2f}"
 
 
@@ -171,16 +177,5 @@ def test_replay_critic_state_is_saved():
 
 
 def test_cacla_with_both_replays_learns_move_to_target():
-    model = CACLA(
-        "MlpPolicy",
-        MoveToTarget(),
-        seed=0,
-        exploration_std=0.5,
-        policy_kwargs=SMALL_NET,
-        replay_gradient_steps=20,
-        bootstrap_time_limits=True,  # MoveToTarget's time limit only cuts an endless task short
-        **BOTH_REPLAYS,
-    )
-    model.learn(3000)
-    after, _ = evaluate_policy(model, Monitor(MoveToTarget()), n_eval_episodes=50, deterministic=True)
+    after = replay_return_on_move_to_target(CACLA, **BOTH_REPLAYS)
     assert after > -1.2, f"CACLA return {after:.2f}"

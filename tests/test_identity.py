@@ -28,6 +28,21 @@ def test_learns_with_two_envs(algo):
     assert after > -1.2, f"{algo.__name__} return {after:.2f}"
 
 
+def learn_constant_reward(algo, bootstrap_time_limits: bool):
+    # the model and V(s0) after learning ConstantReward's one state, whose episodes are truncated after 5 steps
+    model = algo(
+        "MlpPolicy",
+        ConstantReward(max_steps=5),
+        gamma=0.9,
+        critic_learning_rate=1e-2,
+        bootstrap_time_limits=bootstrap_time_limits,
+        seed=0,
+        policy_kwargs=SMALL_NET,
+    )
+    model.learn(3000)
+    return model, model.policy.predict_values(th.zeros(1, 1)).item()
+
+
 @pytest.mark.parametrize("algo", ALGOS)
 def test_truncation_bootstraps(algo):
     """
@@ -35,17 +50,7 @@ def test_truncation_bootstraps(algo):
     at the time limit V(s0) -> 1 / (1 - gamma) = 10. Treating the limit as terminal would give
     about 4 (the mean of the 5-step-truncated discounted returns).
     """
-    model = algo(
-        "MlpPolicy",
-        ConstantReward(max_steps=5),
-        gamma=0.9,
-        critic_learning_rate=1e-2,
-        bootstrap_time_limits=True,
-        seed=0,
-        policy_kwargs=SMALL_NET,
-    )
-    model.learn(3000)
-    value = model.policy.predict_values(th.zeros(1, 1)).item()
+    model, value = learn_constant_reward(algo, bootstrap_time_limits=True)
     assert abs(value - 10.0) < 0.5, f"{algo.__name__}: V(s0) = {value:.3f}"
     assert np.all(model.exploration_stds < 1.0)
 
@@ -58,17 +63,7 @@ def test_time_limit_as_terminal(algo):
     fixed point is 1 / (1 - 0.9 * 4/5) = 3.57 and the mean Monte Carlo return 2.63 (a lambda-return lies
     between): far from the 10 of bootstrapping.
     """
-    model = algo(
-        "MlpPolicy",
-        ConstantReward(max_steps=5),
-        gamma=0.9,
-        critic_learning_rate=1e-2,
-        bootstrap_time_limits=False,
-        seed=0,
-        policy_kwargs=SMALL_NET,
-    )
-    model.learn(3000)
-    value = model.policy.predict_values(th.zeros(1, 1)).item()
+    _, value = learn_constant_reward(algo, bootstrap_time_limits=False)
     assert 2.4 < value < 4.0, f"{algo.__name__}: V(s0) = {value:.3f}"
 
 

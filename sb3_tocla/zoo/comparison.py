@@ -43,8 +43,6 @@ __all__ = ["ALGOS", "load_run", "main", "report", "run_all"]
 
 #: every algorithm of the comparison, ours first
 ALGOS = ("ac", "cacla", "fac", "tocla", "sac", "td3", "ppo", "a2c")
-#: the number of steps each of SB3's algorithms trains for in the Zoo's MountainCarContinuous-v0 files
-ZOO_BUDGETS = {"sac": 50_000, "td3": 300_000, "ppo": 20_000, "a2c": 100_000}
 _SETTINGS = ("env", "steps", "eval_freq", "eval_episodes")
 
 
