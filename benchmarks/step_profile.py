@@ -1,7 +1,7 @@
 """Where a learning step's time goes: ``learn()`` with the compiled kernels and the env step timed.
 
 Each kernel call of :mod:`sb3_tocla.common.fast_mlp`, ``DummyVecEnv.step_wait`` and the loop's
-``_online_step`` and ``_train`` are wrapped with a timer (which adds well under a microsecond per
+``_online_step`` and ``_update_round`` are wrapped with a timer (which adds well under a microsecond per
 call), then one model learns for ``--steps`` steps after a warm-up. Prints microseconds per step.
 
     python benchmarks/step_profile.py --algo TOCLA --steps 5000
@@ -27,7 +27,7 @@ TIMED = [
     (fast_mlp, "_train_value", "critic backward + Adam (kernel)"),
     (fast_mlp, "_train_mean", "actor backward + Adam (kernel)"),
     (DummyVecEnv, "step_wait", "DummyVecEnv.step_wait"),
-    (online.OnlineActorCritic, "_train", "_train (the updates, Python included)"),
+    (online.OnlineActorCritic, "_update_round", "_update_round (the updates, Python included)"),
     (online.OnlineActorCritic, "_online_step", "_online_step (the whole step)"),
 ]
 

@@ -9,8 +9,7 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 
 from sb3_tocla import CACLA, TOCLA
-from sb3_tocla.common.actor_replay import ActorReplay
-from sb3_tocla.common.critic_replay import TransitionReplay
+from sb3_tocla.common.replay import ReplayBuffer
 
 REPLAY = dict(actor_update="episode_replay")
 
@@ -42,16 +41,20 @@ def steps_where_changed(model, params, steps: int) -> list[int]:
     return changed_at
 
 
-def test_buffer_keeps_the_latest_and_draws_positive_samples():
-    buffer = ActorReplay(3, obs_dim=1, act_dim=1)
-    assert buffer.sample_positive(np.random.default_rng(0), 8) is None
+ACTOR_FIELDS = {"obs": ((1,), np.float32), "actions": ((1,), np.float32), "advantages": ((), np.float64)}
+
+
+def test_buffer_keeps_the_latest_samples():
+    buffer = ReplayBuffer(3, ACTOR_FIELDS)
+    assert buffer.sample(np.random.default_rng(0), 8) is None
     for k in range(5):
-        buffer.add(np.array([[k]], dtype=np.float32), np.array([[10 * k]], dtype=np.float32), np.array([k - 2.5]))
-    assert len(buffer) == 3 and sorted(buffer.obs.ravel().tolist()) == [2.0, 3.0, 4.0]
-    obs, actions = buffer.sample_positive(np.random.default_rng(0), 64)
-    # only samples 3 and 4 have delta > 0; their actions came with them
-    assert set(obs.ravel().tolist()) == {3.0, 4.0}
-    np.testing.assert_array_equal(actions.ravel(), 10 * obs.ravel())
+        buffer.add(obs=np.array([[k]]), actions=np.array([[10 * k]]), advantages=np.array([k - 2.5]))
+    assert len(buffer) == 3 and sorted(buffer.fields["obs"].ravel().tolist()) == [2.0, 3.0, 4.0]
+    batch = buffer.sample(np.random.default_rng(0), 64)
+    assert set(batch["obs"].ravel().tolist()) == {2.0, 3.0, 4.0}
+    # every field of a sample came with it
+    np.testing.assert_array_equal(batch["actions"].ravel(), 10 * batch["obs"].ravel())
+    np.testing.assert_array_equal(batch["advantages"], batch["obs"].ravel() - 2.5)
 
 
 @pytest.mark.parametrize("algo", [CACLA, TOCLA])
@@ -94,7 +97,7 @@ def test_replay_state_is_saved_and_the_run_continues_identically(tmp_path):
     model.save(tmp_path / "model.zip")
     loaded = TOCLA.load(tmp_path / "model.zip", env=MoveToTarget())
     assert loaded.actor_update == "episode_replay" and len(loaded._actor_replay) == len(model._actor_replay) >= 50
-    np.testing.assert_array_equal(loaded._actor_replay.obs, model._actor_replay.obs)
+    np.testing.assert_array_equal(loaded._actor_replay.fields["obs"], model._actor_replay.fields["obs"])
     # the same draws from here on: the replay generator's state came with the model
     assert loaded._replay_rng.integers(0, 1 << 30) == model._replay_rng.integers(0, 1 << 30)
 
@@ -121,12 +124,14 @@ BOTH_REPLAYS = dict(actor_update="episode_replay", critic_update="episode_replay
 
 
 def test_transition_buffer_keeps_the_latest_transitions():
-    buffer = TransitionReplay(3, obs_dim=1)
+    fields = {"obs": ((1,), np.float32), "rewards": ((), np.float64), "next_obs": ((1,), np.float32), "terminals": ((), bool)}
+    buffer = ReplayBuffer(3, fields)
     assert buffer.sample(np.random.default_rng(0), 4) is None
     for k in range(5):
-        buffer.add(np.array([[k]], dtype=np.float32), [float(k)], np.array([[k + 1]], dtype=np.float32), [k == 4])
+        buffer.add(obs=np.array([[k]]), rewards=[float(k)], next_obs=np.array([[k + 1]]), terminals=[k == 4])
     assert len(buffer) == 3
-    obs, rewards, next_obs, terminals = buffer.sample(np.random.default_rng(0), 64)
+    batch = buffer.sample(np.random.default_rng(0), 64)
+    obs, rewards, next_obs, terminals = (batch[name] for name in fields)
     assert set(obs.ravel().tolist()) == {2.0, 3.0, 4.0}
     # every field of a transition came with it
     np.testing.assert_array_equal(rewards, obs.ravel())
@@ -147,14 +152,15 @@ def test_replay_critic_fits_the_one_step_target():
     model = CACLA("MlpPolicy", MoveToTarget(), seed=0, gamma=0.0, policy_kwargs=SMALL_NET, **BOTH_REPLAYS)
     model.learn(9)  # no episode has ended: the critic has not stepped
     buffer = model._critic_replay
+    fields = buffer.fields
 
     def td_error() -> float:
         policy = model.policy
         with th.no_grad():
-            v = policy.value(policy.scale_observation(th.as_tensor(buffer.obs[: len(buffer)])))
-            v_next = policy.value(policy.scale_observation(th.as_tensor(buffer.next_obs[: len(buffer)])))
-        not_terminal = th.as_tensor(~buffer.terminals[: len(buffer)], dtype=th.float32)
-        target = th.as_tensor(buffer.rewards[: len(buffer)], dtype=th.float32) + model.gamma * not_terminal * v_next
+            v = policy.value(policy.scale_observation(th.as_tensor(fields["obs"][: len(buffer)])))
+            v_next = policy.value(policy.scale_observation(th.as_tensor(fields["next_obs"][: len(buffer)])))
+        not_terminal = th.as_tensor(~fields["terminals"][: len(buffer)], dtype=th.float32)
+        target = th.as_tensor(fields["rewards"][: len(buffer)], dtype=th.float32) + model.gamma * not_terminal * v_next
         return float((target - v).square().mean())
 
     before = td_error()
@@ -173,7 +179,7 @@ def test_replay_critic_state_is_saved():
     buffer.seek(0)
     loaded = CACLA.load(buffer, env=MoveToTarget())
     assert loaded.critic_update == "episode_replay" and len(loaded._critic_replay) == len(model._critic_replay) == 55
-    np.testing.assert_array_equal(loaded._critic_replay.next_obs, model._critic_replay.next_obs)
+    np.testing.assert_array_equal(loaded._critic_replay.fields["next_obs"], model._critic_replay.fields["next_obs"])
 
 
 def test_cacla_with_both_replays_learns_move_to_target():

@@ -22,6 +22,7 @@ from torch import nn
 
 from sb3_tocla import TOCLA
 from sb3_tocla.common.fast_mlp import FastMLP, unsupported_reason
+from sb3_tocla.common.learners import AutogradLearner, CompiledLearner
 from sb3_tocla.common.online import flush_denormals
 from sb3_tocla.common.policies import _mlp
 
@@ -181,7 +182,7 @@ def test_learning_matches_the_autograd_reference(algo):
     fast, reference = _pair(algo, lambda: gym.make("MountainCarContinuous-v0", max_episode_steps=150), 1, seed=5)
     fast.learn(600)
     reference.learn(600)
-    assert fast._fast_critic is not None and reference._fast_critic is None
+    assert isinstance(fast._learner, CompiledLearner) and isinstance(reference._learner, AutogradLearner)
     _assert_same_parameters(reference.policy, fast.policy)
     assert fast._n_actor_updates == reference._n_actor_updates > 0
     np.testing.assert_array_equal(fast.exploration_stds, reference.exploration_stds)
@@ -200,7 +201,7 @@ def test_unsupported_policy_falls_back_to_autograd():
     model = TOCLA("MlpPolicy", MoveToTarget(), seed=0, policy_kwargs=dict(net_arch=[16], activation_fn=nn.ELU))
     before = [p.detach().clone() for p in model.policy.parameters()]
     model.learn(100)
-    assert model._fast_critic is None
+    assert isinstance(model._learner, AutogradLearner)
     assert any(not th.equal(a, b) for a, b in zip(before, model.policy.parameters(), strict=True))
 
 

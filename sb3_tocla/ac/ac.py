@@ -95,6 +95,6 @@ class AC(OnlineActorCritic):
         # critic target: R_{t+1} + gamma V(S_{t+1})
         return OneStepReturn(self.gamma)
 
-    def _train_actor(self, obs: np.ndarray, actions: np.ndarray, advantages: np.ndarray, stds: np.ndarray) -> None:
+    def _actor_rule(self, obs: np.ndarray, actions: np.ndarray, advantages: np.ndarray, stds: np.ndarray) -> list[np.ndarray]:
         # -delta log N(A; mu, sigma^2) has the gradient of (delta / sigma^2) 0.5 ||mu - A||^2
-        self._actor_step(obs, actions, policy_gradient_weights(advantages, stds))
+        return [policy_gradient_weights(advantages, stds)]

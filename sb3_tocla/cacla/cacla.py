@@ -1,21 +1,27 @@
-"""CACLA: Continuous Actor-Critic Learning Automation (TD(0) critic, CACLA actor)."""
+"""CACLA: Continuous Actor-Critic Learning Automation (TD(0) critic, CACLA actor).
+
+The CACLA actor rule, with its options (CACLA+Var, the episode-end replay of the paper's authors'
+code), is :class:`CaclaActor`, which TOCLA shares; the replay critic is CACLA's own.
+"""
 
 from __future__ import annotations
 
+import math
 from typing import Any, ClassVar
 
 import numpy as np
 import torch as th
+from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
 from sb3_tocla.cacla.policies import MlpPolicy
-from sb3_tocla.common.actor_replay import ActorReplay
 from sb3_tocla.common.actor_rules import cacla_weights, variance_scaled_repeats
-from sb3_tocla.common.critic_replay import TransitionReplay
 from sb3_tocla.common.lambda_return import OneStepReturn
+from sb3_tocla.common.learners import Learner
 from sb3_tocla.common.online import OnlineActorCritic
 from sb3_tocla.common.policies import OnlineActorCriticPolicy
+from sb3_tocla.common.replay import ReplayBuffer
 
 #: the values of ``actor_update``
 ACTOR_UPDATES = ("online", "episode_replay")
@@ -23,7 +29,115 @@ ACTOR_UPDATES = ("online", "episode_replay")
 CRITIC_UPDATES = ("online", "episode_replay")
 
 
-class CACLA(OnlineActorCritic):
+class CaclaActor:
+    """
+    Mixin of an :class:`~sb3_tocla.common.online.OnlineActorCritic` whose actor follows the CACLA
+    rule: where delta > 0, one step on 0.5 ||mu(S) - A||^2 toward the executed action (CACLA+Var:
+    repeated; ``actor_update="episode_replay"``: from a replay buffer at each episode end instead).
+    """
+
+    observation_space: spaces.Box
+    action_space: spaces.Box
+    policy: OnlineActorCriticPolicy
+    device: th.device
+    _learner: Learner | None
+
+    def _set_cacla_actor(
+        self,
+        variance_scaled: bool,
+        actor_update: str,
+        replay_buffer_size: int,
+        replay_gradient_steps: int,
+        replay_batch_size: int,
+        replay_max_grad_norm: float,
+        seed: int | None,
+    ) -> None:
+        # the constructor's arguments (see CACLA and TOCLA), checked
+        if actor_update not in ACTOR_UPDATES:
+            raise ValueError(f"actor_update must be one of {ACTOR_UPDATES}, got {actor_update!r}")
+        if actor_update == "episode_replay" and variance_scaled:
+            raise ValueError("variance_scaled applies to actor_update='online' only")
+        for name, value in (
+            ("replay_buffer_size", replay_buffer_size),
+            ("replay_gradient_steps", replay_gradient_steps),
+            ("replay_batch_size", replay_batch_size),
+        ):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+        if not isinstance(replay_max_grad_norm, (int, float)) or not replay_max_grad_norm > 0:
+            raise ValueError(f"replay_max_grad_norm must be a positive number, got {replay_max_grad_norm!r}")
+        self.variance_scaled = variance_scaled
+        self.actor_update = actor_update
+        self.replay_buffer_size = int(replay_buffer_size)
+        self.replay_gradient_steps = int(replay_gradient_steps)
+        self.replay_batch_size = int(replay_batch_size)
+        self.replay_max_grad_norm = float(replay_max_grad_norm)
+        self._delta_variance = 1.0
+        self._actor_replay: ReplayBuffer | None = None
+        self._replay_rng = np.random.default_rng(None if seed is None else [seed, 1])
+
+    def _setup_model(self) -> None:
+        super()._setup_model()  # type: ignore[misc]
+        if self.actor_update == "episode_replay" and self._actor_replay is None:
+            obs_shape = (int(np.prod(self.observation_space.shape)),)
+            act_shape = (int(np.prod(self.action_space.shape)),)
+            fields = {"obs": (obs_shape, np.float32), "actions": (act_shape, np.float32), "advantages": ((), np.float64)}
+            self._actor_replay = ReplayBuffer(self.replay_buffer_size, fields)
+
+    def set_random_seed(self, seed: int | None = None) -> None:
+        """
+        Seed python, numpy, torch, the action space, the env, the exploration noise and the replay draws.
+
+        :param seed: the seed; None leaves the generators as they are
+        """
+        super().set_random_seed(seed)  # type: ignore[misc]
+        if seed is not None:
+            self._replay_rng = np.random.default_rng([seed, 1])
+
+    def _actor_rule(self, obs: np.ndarray, actions: np.ndarray, advantages: np.ndarray, stds: np.ndarray) -> list[np.ndarray]:
+        # CACLA: where delta > 0, move mu(S) toward the action that did better than expected
+        if self._actor_replay is not None:  # learned from at the episode end
+            self._actor_replay.add(obs=obs.reshape(len(obs), -1), actions=actions, advantages=advantages)
+            return []
+        if not self.variance_scaled:
+            return [cacla_weights(advantages)]
+        repeats, self._delta_variance = variance_scaled_repeats(advantages, self._delta_variance)
+        return [(repeats > r).astype(np.float64) for r in range(int(repeats.max(initial=0)))]
+
+    def _on_episode_end(self, env_index: int) -> None:
+        # the authors' variant: minibatch steps on MSE(mu(S), A) over replayed samples with delta > 0
+        if self._actor_replay is None:
+            return
+        for _ in range(self.replay_gradient_steps):
+            batch = self._actor_replay.sample(self._replay_rng, self.replay_batch_size)
+            positive = None if batch is None else batch["advantages"] > 0.0
+            if positive is not None and positive.any():
+                self._clipped_actor_step(batch["obs"][positive], batch["actions"][positive])
+
+    def _clipped_actor_step(self, obs: np.ndarray, actions: np.ndarray) -> None:
+        """
+        One autograd actor step on MSE(mu(S), A) (the mean over samples and action dimensions), its
+        gradient norm clipped to ``replay_max_grad_norm``.
+
+        :param obs: raw observations, shape (m, obs_dim)
+        :param actions: the actions to move toward, shape (m, act_dim)
+        """
+        policy = self.policy
+        features = policy.scale_observation(th.as_tensor(obs, device=self.device))
+        targets = th.as_tensor(actions, device=self.device, dtype=th.float32).reshape(len(actions), -1)
+        actor_loss = th.nn.functional.mse_loss(policy.actor_mean(features), targets)
+        actor_loss_value = float(actor_loss.detach())
+        self._check_finite(math.isfinite(actor_loss_value), "actor", f"its loss is {actor_loss_value}")  # type: ignore[attr-defined]
+        policy.actor_optimizer.zero_grad(set_to_none=True)
+        actor_loss.backward()
+        th.nn.utils.clip_grad_norm_(policy.actor.parameters(), self.replay_max_grad_norm)
+        policy.actor_optimizer.step()
+        assert self._learner is not None
+        self._learner.weights_changed()
+        self._count_actor_step(actor_loss_value)  # type: ignore[attr-defined]
+
+
+class CACLA(CaclaActor, OnlineActorCritic):
     """
     CACLA, the Continuous Actor-Critic Learning Automation (van Hasselt and Wiering, 2007).
 
@@ -118,80 +232,78 @@ class CACLA(OnlineActorCritic):
             device=device,
             _init_setup_model=False,
         )
-        if actor_update not in ACTOR_UPDATES:
-            raise ValueError(f"actor_update must be one of {ACTOR_UPDATES}, got {actor_update!r}")
         if critic_update not in CRITIC_UPDATES:
             raise ValueError(f"critic_update must be one of {CRITIC_UPDATES}, got {critic_update!r}")
-        if actor_update == "episode_replay" and variance_scaled:
-            raise ValueError("variance_scaled applies to actor_update='online' only")
-        for name, value in (
-            ("replay_buffer_size", replay_buffer_size),
-            ("replay_gradient_steps", replay_gradient_steps),
-            ("replay_batch_size", replay_batch_size),
-        ):
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
-        if not isinstance(replay_max_grad_norm, (int, float)) or not replay_max_grad_norm > 0:
-            raise ValueError(f"replay_max_grad_norm must be a positive number, got {replay_max_grad_norm!r}")
-        self.variance_scaled = variance_scaled
-        self.actor_update = actor_update
+        self._set_cacla_actor(
+            variance_scaled,
+            actor_update,
+            replay_buffer_size,
+            replay_gradient_steps,
+            replay_batch_size,
+            replay_max_grad_norm,
+            seed,
+        )
         self.critic_update = critic_update
-        self.replay_buffer_size = int(replay_buffer_size)
-        self.replay_gradient_steps = int(replay_gradient_steps)
-        self.replay_batch_size = int(replay_batch_size)
-        self.replay_max_grad_norm = float(replay_max_grad_norm)
-        self._delta_variance = 1.0
-        self._actor_replay: ActorReplay | None = None
-        self._replay_rng = np.random.default_rng(None if seed is None else [seed, 1])
+        self._critic_replay: ReplayBuffer | None = None
         if _init_setup_model:
             self._setup_model()
 
     def _setup_model(self) -> None:
         super()._setup_model()
-        if self.actor_update == "episode_replay" and self._actor_replay is None:
-            obs_dim = int(np.prod(self.observation_space.shape))
-            act_dim = int(np.prod(self.action_space.shape))
-            self._actor_replay = ActorReplay(self.replay_buffer_size, obs_dim, act_dim)
         if self.critic_update == "episode_replay" and self._critic_replay is None:
-            self._critic_replay = TransitionReplay(self.replay_buffer_size, int(np.prod(self.observation_space.shape)))
-
-    def set_random_seed(self, seed: int | None = None) -> None:
-        """
-        Seed python, numpy, torch, the action space, the env, the exploration noise and the replay draws.
-
-        :param seed: the seed; None leaves the generators as they are
-        """
-        super().set_random_seed(seed)
-        if seed is not None:
-            self._replay_rng = np.random.default_rng([seed, 1])
+            obs_shape = (int(np.prod(self.observation_space.shape)),)
+            fields = {
+                "obs": (obs_shape, np.float32),
+                "rewards": ((), np.float64),
+                "next_obs": (obs_shape, np.float32),
+                "terminals": ((), bool),
+            }
+            self._critic_replay = ReplayBuffer(self.replay_buffer_size, fields)
 
     def _make_return_estimator(self) -> OneStepReturn:
         # critic target: R_{t+1} + gamma V(S_{t+1})
         return OneStepReturn(self.gamma)
 
-    def _train_actor(self, obs: np.ndarray, actions: np.ndarray, advantages: np.ndarray, stds: np.ndarray) -> None:
-        # CACLA: where delta > 0, move mu(S) toward the action that did better than expected
-        if self._actor_replay is not None:
-            self._actor_replay.add(obs.reshape(len(obs), -1), actions, advantages)  # learned from at the episode end
-            return
-        if not self.variance_scaled:
-            self._actor_step(obs, actions, cacla_weights(advantages))
-            return
-        repeats, self._delta_variance = variance_scaled_repeats(advantages, self._delta_variance)
-        for r in range(int(repeats.max(initial=0))):
-            self._actor_step(obs, actions, (repeats > r).astype(np.float64))
+    @property
+    def _critic_learns_online(self) -> bool:  # type: ignore[override]
+        return self.critic_update == "online"
+
+    def _observe_transitions(
+        self, obs: np.ndarray, rewards: list[float], next_obs: np.ndarray, terminated: list[bool]
+    ) -> None:
+        if self._critic_replay is not None:
+            self._critic_replay.add(obs=obs, rewards=rewards, next_obs=next_obs, terminals=terminated)
 
     def _on_episode_end(self, env_index: int) -> None:
         # the authors' variant: the critic's minibatch steps on replayed transitions, then the actor's
-        # on MSE(mu(S), A) over replayed samples with delta > 0
         if self._critic_replay is not None:
             for _ in range(self.replay_gradient_steps):
                 batch = self._critic_replay.sample(self._replay_rng, self.replay_batch_size)
                 if batch is not None:
-                    self._critic_replay_step(*batch)
-        if self._actor_replay is None:
-            return
-        for _ in range(self.replay_gradient_steps):
-            batch = self._actor_replay.sample_positive(self._replay_rng, self.replay_batch_size)
-            if batch is not None:
-                self._clipped_actor_step(*batch, max_grad_norm=self.replay_max_grad_norm)
+                    self._critic_replay_step(batch["obs"], batch["rewards"], batch["next_obs"], batch["terminals"])
+        super()._on_episode_end(env_index)
+
+    def _critic_replay_step(self, obs: np.ndarray, rewards: np.ndarray, next_obs: np.ndarray, terminals: np.ndarray) -> None:
+        """
+        One autograd critic step on MSE(V(S), R + gamma V(S')) over replayed transitions, the target
+        held fixed (V(S') = 0 where terminal).
+
+        :param obs: raw observations S, shape (m, obs_dim)
+        :param rewards: the rewards R, shape (m,)
+        :param next_obs: raw observations S', shape (m, obs_dim)
+        :param terminals: whether V(S') counts as 0, shape (m,)
+        """
+        policy = self.policy
+        with th.no_grad():
+            next_values = policy.value(policy.scale_observation(th.as_tensor(next_obs, device=self.device)))
+            not_terminal = th.as_tensor(~terminals, device=self.device, dtype=th.float32)
+            targets = th.as_tensor(rewards, device=self.device, dtype=th.float32) + self.gamma * not_terminal * next_values
+        values = policy.value(policy.scale_observation(th.as_tensor(obs, device=self.device)))
+        critic_loss = th.nn.functional.mse_loss(values, targets)
+        critic_loss_value = float(critic_loss.detach())
+        self._check_finite(math.isfinite(critic_loss_value), "critic", f"its replay loss is {critic_loss_value}")
+        policy.critic_optimizer.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        policy.critic_optimizer.step()
+        assert self._learner is not None
+        self._learner.weights_changed()

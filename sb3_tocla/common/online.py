@@ -2,10 +2,10 @@
 
 Every environment step: act with mu(S) + N(0, sigma^2), step the env, compute V(S') once, feed each
 env's return estimator (TD(0) or the K-bounded lambda-return), and for the states whose target
-became ready take one critic step on 0.5 (target - V(S))^2 and one actor step given by the
-algorithm's actor rule. An algorithm only says which return estimator its critic uses
-(:meth:`OnlineActorCritic._make_return_estimator`) and how its actor learns from the advantages
-(:meth:`OnlineActorCritic._train_actor`).
+became ready take one critic step on 0.5 (target - V(S))^2 and the actor steps of the algorithm's
+actor rule. The networks' computations are a learner's (:mod:`sb3_tocla.common.learners`); an
+algorithm says which return estimator its critic uses (:meth:`OnlineActorCritic._make_return_estimator`)
+and the weights of its actor steps (:meth:`OnlineActorCritic._actor_rule`).
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import math
 import sys
 import time
 from collections import deque
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from typing import Any, ClassVar, Protocol, TypeVar
 
 import numpy as np
@@ -25,20 +25,15 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
-from stable_baselines3.common.utils import FloatSchedule, safe_mean, update_learning_rate
+from stable_baselines3.common.utils import FloatSchedule, safe_mean
 
-from sb3_tocla.common.critic_replay import TransitionReplay
-from sb3_tocla.common.fast_mlp import FastMLP
-from sb3_tocla.common.lambda_return import return_horizon as derive_return_horizon
+from sb3_tocla.common.checks import check_learning_rate, check_range
+from sb3_tocla.common.learners import DivergenceError, Learner, make_learner
 from sb3_tocla.common.policies import OnlineActorCriticPolicy
 
 __all__ = ["DivergenceError", "OnlineActorCritic", "ReturnEstimator"]
 
 SelfOnlineActorCritic = TypeVar("SelfOnlineActorCritic", bound="OnlineActorCritic")
-
-
-class DivergenceError(FloatingPointError):
-    """A network's loss became NaN or infinite during training."""
 
 
 class ReturnEstimator(Protocol):
@@ -66,43 +61,6 @@ def flush_denormals() -> Iterator[None]:
         yield
     finally:
         th.set_flush_denormal(previous)
-
-
-def _check_learning_rate(name: str, value: float | Schedule) -> None:
-    start = value(1.0) if callable(value) else value
-    if not isinstance(start, (int, float)) or not math.isfinite(start) or start <= 0:
-        raise ValueError(f"{name} must be a positive float or a schedule returning one, got {value!r}")
-
-
-def _check_range(name: str, value: float, low: float, high: float, *, low_open: bool = False) -> None:
-    if not isinstance(value, (int, float)) or not (low < value <= high if low_open else low <= value <= high):
-        bracket = "(" if low_open else "["
-        raise ValueError(f"{name} must be a number in {bracket}{low}, {high}], got {value!r}")
-
-
-def resolve_return_horizon(
-    gamma: float, td_lambda: float, return_horizon: int | None, horizon_eta: float, max_return_horizon: int
-) -> int:
-    """
-    Check the Forward TD(lambda) parameters and return the horizon K to use.
-
-    :param gamma: discount factor
-    :param td_lambda: lambda, in [0, 1]
-    :param return_horizon: K given by the user, or None to derive it from ``horizon_eta``
-    :param horizon_eta: cut-off weight of the derived horizon, in (0, 1)
-    :param max_return_horizon: cap of the derived horizon, >= 1
-    :return: K
-    """
-    _check_range("td_lambda", td_lambda, 0.0, 1.0)
-    if not isinstance(max_return_horizon, (int, np.integer)) or max_return_horizon < 1:
-        raise ValueError(f"max_return_horizon must be an integer >= 1, got {max_return_horizon!r}")
-    if return_horizon is None:
-        return derive_return_horizon(gamma, td_lambda, horizon_eta, int(max_return_horizon))
-    if not isinstance(return_horizon, (int, np.integer)) or return_horizon < 1:
-        raise ValueError(f"return_horizon must be None or an integer >= 1, got {return_horizon!r}")
-    if gamma * td_lambda == 0.0 and return_horizon != 1:
-        raise ValueError(f"return_horizon must be 1 (or None) when gamma * td_lambda == 0, got {return_horizon!r}")
-    return int(return_horizon)
 
 
 class OnlineActorCritic(BaseAlgorithm):
@@ -197,14 +155,14 @@ class OnlineActorCritic(BaseAlgorithm):
             raise ValueError(
                 f"{type(self).__name__} needs a one-dimensional Box observation space, got {self.observation_space}"
             )
-        _check_learning_rate("actor_learning_rate", actor_learning_rate)
-        _check_learning_rate("critic_learning_rate", critic_learning_rate)
-        _check_range("gamma", gamma, 0.0, 1.0)
+        check_learning_rate("actor_learning_rate", actor_learning_rate)
+        check_learning_rate("critic_learning_rate", critic_learning_rate)
+        check_range("gamma", gamma, 0.0, 1.0)
         if not isinstance(exploration_std, (int, float)) or not exploration_std > 0:
             raise ValueError(f"exploration_std must be a positive number, got {exploration_std!r}")
         if not isinstance(exploration_std_min, (int, float)) or not exploration_std_min > 0:
             raise ValueError(f"exploration_std_min must be a positive number, got {exploration_std_min!r}")
-        _check_range("exploration_decay", exploration_decay, 0.0, 1.0, low_open=True)
+        check_range("exploration_decay", exploration_decay, 0.0, 1.0, low_open=True)
 
         self.actor_learning_rate = actor_learning_rate
         self.critic_learning_rate = critic_learning_rate
@@ -221,11 +179,7 @@ class OnlineActorCritic(BaseAlgorithm):
         self._pending: list[deque] | None = None
         self._noise_rng = np.random.default_rng(seed)
         self._n_actor_updates = 0
-        self._fast_actor: FastMLP | None = None
-        self._fast_critic: FastMLP | None = None
-        self._kept_rows: np.ndarray | None = None
-        # set by an algorithm whose critic learns from replayed transitions instead of at every step
-        self._critic_replay: TransitionReplay | None = None
+        self._learner: Learner | None = None  # chosen by learn(): autograd or the compiled kernels
         self._reset_train_stats()
 
         if _init_setup_model:
@@ -237,16 +191,38 @@ class OnlineActorCritic(BaseAlgorithm):
         """The critic target of one env: TD(0) or the K-bounded lambda-return."""
         raise NotImplementedError
 
-    def _train_actor(self, obs: np.ndarray, actions: np.ndarray, advantages: np.ndarray, stds: np.ndarray) -> None:
+    def _actor_rule(
+        self, obs: np.ndarray, actions: np.ndarray, advantages: np.ndarray, stds: np.ndarray
+    ) -> Sequence[np.ndarray]:
         """
-        The actor rule: update the actor from samples whose advantage is known.
+        The actor rule: the actor steps to take on samples whose advantage is known.
+
+        Each step is one optimiser step on mean_i w_i 0.5 ||mu(S_i) - A_i||^2 with the weights it is
+        given (see :mod:`sb3_tocla.common.actor_rules`); the loop takes them in order.
 
         :param obs: raw observations of the states S, shape (m, obs_dim)
         :param actions: actions A taken in S, shape (m, act_dim)
         :param advantages: target - V(S), computed before the critic step, shape (m,)
         :param stds: the exploration sigma under which each A was drawn, shape (m,)
+        :return: one weight array of shape (m,) per actor step, none for no step
         """
         raise NotImplementedError
+
+    #: whether the critic steps toward each target when it is ready (False: it learns some other
+    #: way, such as CACLA's episode-end replay, and the targets only give the advantages)
+    _critic_learns_online: bool = True
+
+    def _observe_transitions(
+        self, obs: np.ndarray, rewards: list[float], next_obs: np.ndarray, terminated: list[bool]
+    ) -> None:
+        """
+        Called with every step's transitions, before any update (for an algorithm that keeps them).
+
+        :param obs: raw observations S, shape (n_envs, obs_dim)
+        :param rewards: R of each env
+        :param next_obs: S' (the terminal observation where a time limit's end is bootstrapped)
+        :param terminated: whether V(S') counts as 0, per env
+        """
 
     def _train_log_extras(self) -> None:
         """Record algorithm-specific ``train/`` values (called when logs are dumped)."""
@@ -317,20 +293,23 @@ class OnlineActorCritic(BaseAlgorithm):
         self._critic_rows = self._env_rows + self.n_envs
         # constant learning rates are set once here, not at every step
         self._scheduled_learning_rates = callable(self.actor_learning_rate) or callable(self.critic_learning_rate)
-        update_learning_rate(self.policy.actor_optimizer, self.actor_lr_schedule(self._current_progress_remaining))
-        update_learning_rate(self.policy.critic_optimizer, self.critic_lr_schedule(self._current_progress_remaining))
         self._action_low = self.action_space.low.astype(np.float32).ravel()
         self._action_high = self.action_space.high.astype(np.float32).ravel()
-        # bound again at every learn(): a load or set_parameters replaces the optimisers' states
-        kernels = self.policy.fast_kernels()
-        self._fast_actor, self._fast_critic = (None, None) if isinstance(kernels, str) else kernels
-        if isinstance(kernels, str) and self.policy.fast_updates and self.verbose >= 1:
-            print(f"{type(self).__name__}: training with autograd, the compiled updates do not apply ({kernels})")
+        # chosen again at every learn(): a load or set_parameters replaces the tensors it works on
+        self._learner, reason = make_learner(self.policy)
+        if reason is not None and self.policy.fast_updates and self.verbose >= 1:
+            print(f"{type(self).__name__}: training with autograd, the compiled updates do not apply ({reason})")
+        self._set_learning_rates()
         return total_timesteps, callback
 
     def _excluded_save_params(self) -> list[str]:
-        # the compiled kernels hold views of the policy's tensors: made again by learn()
-        return [*super()._excluded_save_params(), "_fast_actor", "_fast_critic"]
+        # the learner holds (views of) the policy's tensors: made again by learn()
+        return [*super()._excluded_save_params(), "_learner"]
+
+    def _set_learning_rates(self) -> None:
+        assert self._learner is not None
+        progress = self._current_progress_remaining
+        self._learner.set_learning_rates(self.actor_lr_schedule(progress), self.critic_lr_schedule(progress))
 
     # ---- the loop ----------------------------------------------------------------------------------
 
@@ -370,19 +349,18 @@ class OnlineActorCritic(BaseAlgorithm):
 
     def _online_step(self, callback: BaseCallback, log_interval: int | None) -> bool:
         """One environment step of every env, and the updates it makes ready. False: stop training."""
-        assert self.env is not None and self.exploration_stds is not None
+        assert self.env is not None and self.exploration_stds is not None and self._learner is not None
         assert self._return_estimators is not None and self._pending is not None
-        policy = self.policy
+        learner = self._learner
         n_envs = self.n_envs
         pending = self._pending
         self._update_current_progress_remaining(self.num_timesteps, self._total_timesteps)
         if self._scheduled_learning_rates:
-            update_learning_rate(policy.actor_optimizer, self.actor_lr_schedule(self._current_progress_remaining))
-            update_learning_rate(policy.critic_optimizer, self.critic_lr_schedule(self._current_progress_remaining))
+            self._set_learning_rates()
 
         # The first update of an env in this step, if any, is on its oldest waiting state (S_t when
         # none waits). mu and V of those states come from the same forward passes as mu(S_t) and
-        # V(S_{t+1}), with the same weights, and the compiled update reuses them: actor_rows and
+        # V(S_{t+1}), with the same weights, and a learner may reuse them: actor_rows and
         # critic_rows say where each env's oldest state is in those passes.
         obs = self._last_obs
         assert isinstance(obs, np.ndarray)
@@ -395,10 +373,9 @@ class OnlineActorCritic(BaseAlgorithm):
         critic_rows = self._critic_rows
 
         # A_t = clip(mu(S_t) + N(0, sigma^2), low, high)
-        means, finite = self._actor_means(np.concatenate([obs, *(heads[i] for i in waiting)]) if waiting else obs)
+        means, finite = learner.means(np.concatenate([obs, *(heads[i] for i in waiting)]) if waiting else obs)
         actions = means[:n_envs]
-        if not finite:
-            raise DivergenceError(f"The actor diverged at step {self.num_timesteps + n_envs}: its output is {actions}.")
+        self._check_finite(finite, "actor", f"its output is {actions}", step=self.num_timesteps + n_envs, hint=False)
         noise = self._noise_rng.standard_normal(actions.shape, dtype=np.float32)
         noise *= self._stds_column
         actions += noise
@@ -421,15 +398,15 @@ class OnlineActorCritic(BaseAlgorithm):
                 if done_list[i] and self.bootstrap_time_limits and infos[i].get("TimeLimit.truncated", False):
                     terminated[i] = False
                     next_obs[i] = infos[i]["terminal_observation"]
-        next_values, finite = self._values(np.concatenate([next_obs, *heads]))
-        if not finite:
-            raise DivergenceError(f"The critic diverged at step {self.num_timesteps}: V(S') is {next_values[:n_envs]}.")
+        next_values, finite = learner.values(np.concatenate([next_obs, *heads]))
+        self._check_finite(finite, "critic", f"V(S') is {next_values[:n_envs]}", hint=False)
 
-        ready: list[list[tuple[np.ndarray, np.ndarray, float]]] = []
+        # Each env's estimator hands out the targets that became ready, oldest first, each paired
+        # with the oldest waiting (S, A).
         reward_list = rewards.tolist()
-        if self._critic_replay is not None:
-            self._critic_replay.add(obs, reward_list, next_obs, terminated)
+        self._observe_transitions(obs, reward_list, next_obs, terminated)
         next_value_list = next_values.tolist()
+        ready: list[list[tuple[np.ndarray, np.ndarray, float]]] = []
         for i in range(n_envs):
             env_pending = pending[i]
             env_pending.append((obs[i : i + 1], actions[i : i + 1]))
@@ -438,9 +415,9 @@ class OnlineActorCritic(BaseAlgorithm):
             )
             ready.append([(*env_pending.popleft(), target) for _, target in targets])
 
-        # Updates: one critic step (and actor step) per round, each round taking at most one ready
-        # state per env, oldest first (an episode end flushes up to K states of an env). The first
-        # round's states are the heads above.
+        # Updates: one critic step (and the actor's steps) per round, each round taking at most one
+        # ready state per env, oldest first (an episode end flushes up to K states of an env). The
+        # first round's states are the heads above.
         for r in range(max(map(len, ready))):
             envs = [i for i in range(n_envs) if len(ready[i]) > r]
             samples = [ready[i][r] for i in envs]
@@ -450,7 +427,7 @@ class OnlineActorCritic(BaseAlgorithm):
                 sample_obs = np.concatenate([s[0] for s in samples])
                 sample_actions = np.concatenate([s[1] for s in samples])
             every_env = len(envs) == n_envs
-            self._train(
+            self._update_round(
                 sample_obs,
                 sample_actions,
                 np.array([s[2] for s in samples]),
@@ -467,7 +444,7 @@ class OnlineActorCritic(BaseAlgorithm):
                     if log_interval is not None and self._episode_num % log_interval == 0:
                         self.dump_logs()
             self._stds_column = self.exploration_stds.astype(np.float32)[:, None]
-            policy.exploration_std = float(self.exploration_stds[0])
+            self.policy.exploration_std = float(self.exploration_stds[0])
         self._last_obs = new_obs  # type: ignore[assignment]
         self._last_episode_starts = dones
         if self._vec_normalize_env is not None:
@@ -476,168 +453,89 @@ class OnlineActorCritic(BaseAlgorithm):
         callback.update_locals(locals())
         return callback.on_step()
 
-    def _actor_means(self, obs: np.ndarray) -> tuple[np.ndarray, bool]:
-        """mu(S) for raw observations, float32, shape (n, act_dim), and whether it is finite; the compiled pass is kept."""
-        if self._fast_actor is not None:
-            return self._fast_actor.forward(obs, keep=True), self._fast_actor.finite
-        with th.no_grad():
-            features = self.policy.scale_observation(th.as_tensor(obs, device=self.device))
-            mean = self.policy.actor_mean(features).cpu().numpy()
-        return mean, bool(np.isfinite(mean).all())
-
-    def _values(self, obs: np.ndarray) -> tuple[np.ndarray, bool]:
-        """V(S) for raw observations, float64, shape (n,), and whether it is finite; the compiled pass is kept."""
-        if self._fast_critic is not None:
-            return self._fast_critic.forward(obs, keep=True)[:, 0].astype(np.float64), self._fast_critic.finite
-        with th.no_grad():
-            features = self.policy.scale_observation(th.as_tensor(obs, device=self.device))
-            values = self.policy.value(features).cpu().numpy().astype(np.float64)
-        return values, bool(np.isfinite(values).all())
-
-    def _train(
+    def _update_round(
         self,
         obs: np.ndarray,
         actions: np.ndarray,
         targets: np.ndarray,
         stds: np.ndarray,
-        kept_rows: tuple[np.ndarray, np.ndarray] | None = None,
+        rows: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> None:
         """
-        One critic step toward ``targets`` and the actor rule, on a batch of ready states.
+        One critic step toward ``targets`` and the actor rule's steps, on a batch of ready states.
 
         :param obs: the states' raw observations, shape (m, obs_dim)
         :param actions: the actions taken, float32, shape (m, act_dim)
         :param targets: the critic's targets, float64, shape (m,)
         :param stds: the sigma each action was drawn with, shape (m,)
-        :param kept_rows: the rows of these states in the forward passes the compiled critic and
-            actor kept (no step has been taken since), or None
+        :param rows: where these states are in this step's passes of the critic and of the actor
+            (no step has been taken since them), or None
         """
-        if self._critic_replay is not None:  # the critic learns at episode ends: no step here
-            advantages = targets - self._values(obs)[0]
-        elif self._fast_critic is not None:
-            values = self._fast_critic.train_value(obs, targets, None if kept_rows is None else kept_rows[0])
-            advantages = targets - values.astype(np.float64)
+        assert self._learner is not None
+        if self._critic_learns_online:
+            values = self._learner.critic_step(obs, targets, None if rows is None else rows[0])
         else:
-            values_t = self.policy.value(self.policy.scale_observation(th.as_tensor(obs, device=self.device)))
-            advantages = targets - values_t.detach().cpu().numpy().astype(np.float64)
+            values = self._learner.values(obs)[0]
+        advantages = targets - values
         advantage_list = advantages.tolist()
-        critic_loss_value = 0.5 * sum(a * a for a in advantage_list) / len(advantage_list)
-        if not math.isfinite(critic_loss_value):
-            raise DivergenceError(
-                f"The critic diverged at step {self.num_timesteps}: its loss is {critic_loss_value}. "
-                "Try a smaller critic_learning_rate."
-            )
-        if self._fast_critic is None and self._critic_replay is None:
-            critic_loss = 0.5 * (th.as_tensor(targets, device=self.device, dtype=th.float32) - values_t).square().mean()
-            self.policy.critic_optimizer.zero_grad(set_to_none=True)
-            critic_loss.backward()
-            self.policy.critic_optimizer.step()
+        critic_loss = 0.5 * sum(a * a for a in advantage_list) / len(advantage_list)
+        self._check_finite(math.isfinite(critic_loss), "critic", f"its loss is {critic_loss}")
 
-        self._kept_rows = None if kept_rows is None else kept_rows[1]
-        self._train_actor(obs, actions, advantages, stds)
+        actor_rows = None if rows is None else rows[1]
+        for weights in self._actor_rule(obs, actions, advantages, stds):
+            if self._actor_step(obs, actions, weights, actor_rows):
+                actor_rows = None  # the weights moved: the kept pass is stale
 
         self._n_updates += 1
         stats = self._stats
-        stats["critic_loss"] += critic_loss_value * len(targets)
+        stats["critic_loss"] += critic_loss * len(targets)
         stats["td_error"] += sum(advantage_list)
         stats["positive"] += sum(a > 0.0 for a in advantage_list)
         stats["samples"] += len(targets)
 
-    def _actor_step(self, obs: np.ndarray, actions: np.ndarray, weights: np.ndarray) -> None:
+    def _actor_step(self, obs: np.ndarray, actions: np.ndarray, weights: np.ndarray, rows: np.ndarray | None) -> bool:
         """
-        One actor optimiser step on mean_i w_i 0.5 ||mu(S_i) - A_i||^2 (samples with w_i = 0 skipped;
-        none left: no step, so that Adam's momentum does not move the weights on its own).
-
-        :param obs: raw observations, shape (m, obs_dim)
-        :param actions: the actions taken, shape (m, act_dim)
-        :param weights: one weight per sample, shape (m,)
-        """
-        active = np.flatnonzero(weights)
-        if active.size == 0:
-            return
-        kept_rows, self._kept_rows = self._kept_rows, None  # only the first step of a round can reuse them
-        n_samples = len(weights)
-        if active.size < n_samples:
-            obs, actions, weights = obs[active], actions[active], weights[active]
-            kept_rows = None if kept_rows is None else kept_rows[active]
-        if self._fast_actor is not None:
-            actor_loss_value = self._fast_actor.train_mean(obs, actions, weights, n_samples, kept_rows)
-        else:
-            weights_t = th.as_tensor(weights, device=self.device, dtype=th.float32)
-            mean = self.policy.actor_mean(self.policy.scale_observation(th.as_tensor(obs, device=self.device)))
-            actions_t = th.as_tensor(actions, device=self.device, dtype=th.float32)
-            actor_loss = (weights_t * 0.5 * (mean - actions_t).square().sum(dim=1)).sum() / n_samples
-            actor_loss_value = float(actor_loss.detach())
-        if not math.isfinite(actor_loss_value):
-            raise DivergenceError(
-                f"The actor diverged at step {self.num_timesteps}: its loss is {actor_loss_value}. "
-                "Try a smaller actor_learning_rate."
-            )
-        if self._fast_actor is None:
-            self.policy.actor_optimizer.zero_grad(set_to_none=True)
-            actor_loss.backward()
-            self.policy.actor_optimizer.step()
-        self._n_actor_updates += 1
-        self._stats["actor_loss"] += actor_loss_value
-        self._stats["actor_steps"] += 1
-
-    def _critic_replay_step(self, obs: np.ndarray, rewards: np.ndarray, next_obs: np.ndarray, terminals: np.ndarray) -> None:
-        """
-        One autograd critic step on MSE(V(S), R + gamma V(S')) over replayed transitions, the target
-        held fixed (V(S') = 0 where terminal); the compiled critic's kept forward pass is dropped.
-
-        :param obs: raw observations S, shape (m, obs_dim)
-        :param rewards: the rewards R, shape (m,)
-        :param next_obs: raw observations S', shape (m, obs_dim)
-        :param terminals: whether V(S') counts as 0, shape (m,)
-        """
-        policy = self.policy
-        with th.no_grad():
-            next_values = policy.value(policy.scale_observation(th.as_tensor(next_obs, device=self.device)))
-            not_terminal = th.as_tensor(~terminals, device=self.device, dtype=th.float32)
-            targets = th.as_tensor(rewards, device=self.device, dtype=th.float32) + self.gamma * not_terminal * next_values
-        values = policy.value(policy.scale_observation(th.as_tensor(obs, device=self.device)))
-        critic_loss = th.nn.functional.mse_loss(values, targets)
-        critic_loss_value = float(critic_loss.detach())
-        if not math.isfinite(critic_loss_value):
-            raise DivergenceError(
-                f"The critic diverged at step {self.num_timesteps}: its replay loss is {critic_loss_value}. "
-                "Try a smaller critic_learning_rate."
-            )
-        policy.critic_optimizer.zero_grad(set_to_none=True)
-        critic_loss.backward()
-        policy.critic_optimizer.step()
-        if self._fast_critic is not None:
-            self._fast_critic.drop_kept()
-
-    def _clipped_actor_step(self, obs: np.ndarray, actions: np.ndarray, max_grad_norm: float) -> None:
-        """
-        One autograd actor step on MSE(mu(S), A) (the mean over samples and action dimensions), its
-        gradient norm clipped to ``max_grad_norm``; the compiled actor's kept forward pass is dropped.
+        One actor step on mean_i w_i 0.5 ||mu(S_i) - A_i||^2 (samples with w_i = 0 skipped; none
+        left: no step, so that Adam's momentum does not move the weights on its own).
 
         :param obs: raw observations, shape (m, obs_dim)
         :param actions: the actions to move toward, shape (m, act_dim)
-        :param max_grad_norm: the largest gradient norm
+        :param weights: one weight per sample, shape (m,)
+        :param rows: where these states are in this step's actor pass, or None
+        :return: whether a step was taken
         """
-        policy = self.policy
-        features = policy.scale_observation(th.as_tensor(obs, device=self.device))
-        targets = th.as_tensor(actions, device=self.device, dtype=th.float32).reshape(len(actions), -1)
-        actor_loss = th.nn.functional.mse_loss(policy.actor_mean(features), targets)
-        actor_loss_value = float(actor_loss.detach())
-        if not math.isfinite(actor_loss_value):
-            raise DivergenceError(
-                f"The actor diverged at step {self.num_timesteps}: its loss is {actor_loss_value}. "
-                "Try a smaller actor_learning_rate."
-            )
-        policy.actor_optimizer.zero_grad(set_to_none=True)
-        actor_loss.backward()
-        th.nn.utils.clip_grad_norm_(policy.actor.parameters(), max_grad_norm)
-        policy.actor_optimizer.step()
-        if self._fast_actor is not None:
-            self._fast_actor.drop_kept()
+        assert self._learner is not None
+        active = np.flatnonzero(weights)
+        if active.size == 0:
+            return False
+        n_samples = len(weights)
+        if active.size < n_samples:
+            obs, actions, weights = obs[active], actions[active], weights[active]
+            rows = None if rows is None else rows[active]
+        actor_loss = self._learner.actor_step(obs, actions, weights, n_samples, rows)
+        self._check_finite(math.isfinite(actor_loss), "actor", f"its loss is {actor_loss}")
+        self._count_actor_step(actor_loss)
+        return True
+
+    def _count_actor_step(self, actor_loss: float) -> None:
         self._n_actor_updates += 1
-        self._stats["actor_loss"] += actor_loss_value
+        self._stats["actor_loss"] += actor_loss
         self._stats["actor_steps"] += 1
+
+    def _check_finite(self, finite: bool, network: str, what: str, step: int | None = None, hint: bool = True) -> None:
+        """
+        Raise :class:`DivergenceError` unless ``finite``, naming the network, the step and what was not finite.
+
+        :param finite: whether the value is finite
+        :param network: ``"actor"`` or ``"critic"``
+        :param what: what was not finite, e.g. ``"its loss is nan"``
+        :param step: the step to name (default: ``num_timesteps``)
+        :param hint: advise a smaller learning rate of that network
+        """
+        if not finite:
+            advice = f" Try a smaller {network}_learning_rate." if hint else ""
+            step = self.num_timesteps if step is None else step
+            raise DivergenceError(f"The {network} diverged at step {step}: {what}.{advice}")
 
     # ---- logging -----------------------------------------------------------------------------------
 

@@ -11,8 +11,6 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
-from sb3_tocla.common.fast_mlp import FastMLP, unsupported_reason
-
 __all__ = ["DEFAULT_ADAM_EPS", "OnlineActorCriticPolicy"]
 
 # Adam's epsilon for both networks. With batch-1 online updates most gradient entries are tiny, and
@@ -49,7 +47,8 @@ class OnlineActorCriticPolicy(BasePolicy):
     :param optimizer_kwargs: keyword arguments of the optimiser, without the learning rate; for Adam
         and AdamW they update the defaults ``eps=0.01, fused=True``
     :param exploration_std: standard deviation used by ``predict(deterministic=False)``
-    :param fast_updates: train with the compiled kernels of :mod:`sb3_tocla.common.fast_mlp` when the
+    :param fast_updates: train with the compiled kernels of :mod:`sb3_tocla.common.fast_mlp` (the
+        :class:`~sb3_tocla.common.learners.CompiledLearner`) when the
         networks and optimisers allow it (an MLP with ReLU or Tanh, ``torch.optim.Adam`` without weight
         decay or amsgrad, on the CPU); False: always use autograd and the optimisers' ``step()``
     """
@@ -109,8 +108,8 @@ class OnlineActorCriticPolicy(BasePolicy):
         offset = np.where(finite, -low * scale - 1.0, 0.0)
         self.register_buffer("obs_scale", th.as_tensor(scale, dtype=th.float32), persistent=False)
         self.register_buffer("obs_offset", th.as_tensor(offset, dtype=th.float32), persistent=False)
-        self._obs_scale_np = scale.astype(np.float32)
-        self._obs_offset_np = offset.astype(np.float32)
+        self.obs_scale_np = scale.astype(np.float32)
+        self.obs_offset_np = offset.astype(np.float32)
         self.register_buffer("action_low", th.as_tensor(action_space.low, dtype=th.float32), persistent=False)
         half_range = (action_space.high.astype(np.float64) - action_space.low) / 2.0
         self.register_buffer("action_half_range", th.as_tensor(half_range, dtype=th.float32), persistent=False)
@@ -138,30 +137,6 @@ class OnlineActorCriticPolicy(BasePolicy):
             )
         )
         return data
-
-    def fast_kernels(self) -> tuple[FastMLP, FastMLP] | str:
-        """
-        The compiled actor and critic steps, bound to the current parameters and optimiser states.
-
-        :return: ``(actor, critic)``, or why they cannot be used (``fast_updates=False`` or unsupported)
-        """
-        if not self.fast_updates:
-            return "fast_updates is False"
-        networks = (("actor", self.actor, self.actor_optimizer), ("critic", self.critic, self.critic_optimizer))
-        for name, net, optimizer in networks:
-            reason = unsupported_reason(net, optimizer)
-            if reason is not None:
-                return f"{name}: {reason}"
-        scaling = dict(input_scale=self._obs_scale_np, input_offset=self._obs_offset_np)
-        actor = FastMLP(
-            self.actor,
-            self.actor_optimizer,
-            **scaling,
-            output="tanh_box",
-            low=self.action_low.cpu().numpy(),
-            half_range=self.action_half_range.cpu().numpy(),
-        )
-        return actor, FastMLP(self.critic, self.critic_optimizer, **scaling)
 
     def scale_observation(self, obs: th.Tensor) -> th.Tensor:
         """Map raw observations to the network input (finite bounds to [-1, 1])."""

@@ -9,13 +9,12 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
 from sb3_tocla.ac.ac import AC
-from sb3_tocla.common.lambda_return import KBoundedLambdaReturn
-from sb3_tocla.common.online import resolve_return_horizon
+from sb3_tocla.common.forward_td import ForwardTDCritic
 from sb3_tocla.common.policies import OnlineActorCriticPolicy
 from sb3_tocla.fac.policies import MlpPolicy
 
 
-class FAC(AC):
+class FAC(ForwardTDCritic, AC):
     """
     Forward Actor-Critic (Veeriah, van Seijen and Sutton, 2017).
 
@@ -97,16 +96,6 @@ class FAC(AC):
             device=device,
             _init_setup_model=False,
         )
-        self.td_lambda = td_lambda
-        self.horizon_eta = horizon_eta
-        self.max_return_horizon = max_return_horizon
-        self.return_horizon = resolve_return_horizon(gamma, td_lambda, return_horizon, horizon_eta, max_return_horizon)
+        self._set_forward_td(td_lambda, return_horizon, horizon_eta, max_return_horizon)
         if _init_setup_model:
             self._setup_model()
-
-    def _make_return_estimator(self) -> KBoundedLambdaReturn:
-        # critic target: the K-bounded lambda-return (Forward TD(lambda), van Seijen 2016)
-        return KBoundedLambdaReturn(self.gamma, self.td_lambda, self.return_horizon)
-
-    def _train_log_extras(self) -> None:
-        self.logger.record("train/return_horizon", self.return_horizon)

@@ -8,14 +8,14 @@ import torch as th
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
-from sb3_tocla.cacla.cacla import CACLA
-from sb3_tocla.common.lambda_return import KBoundedLambdaReturn
-from sb3_tocla.common.online import resolve_return_horizon
+from sb3_tocla.cacla.cacla import CaclaActor
+from sb3_tocla.common.forward_td import ForwardTDCritic
+from sb3_tocla.common.online import OnlineActorCritic
 from sb3_tocla.common.policies import OnlineActorCriticPolicy
 from sb3_tocla.tocla.policies import MlpPolicy
 
 
-class TOCLA(CACLA):
+class TOCLA(ForwardTDCritic, CaclaActor, OnlineActorCritic):
     """
     TOCLA, the True Online Continuous Learning Automation (the TOCLA paper, SSCI 2020).
 
@@ -61,6 +61,7 @@ class TOCLA(CACLA):
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy}
+    _logs_update_fraction: ClassVar[bool] = True
 
     def __init__(
         self,
@@ -109,24 +110,17 @@ class TOCLA(CACLA):
             verbose=verbose,
             seed=seed,
             device=device,
-            variance_scaled=variance_scaled,
-            actor_update=actor_update,
-            replay_buffer_size=replay_buffer_size,
-            replay_gradient_steps=replay_gradient_steps,
-            replay_batch_size=replay_batch_size,
-            replay_max_grad_norm=replay_max_grad_norm,
             _init_setup_model=False,
         )
-        self.td_lambda = td_lambda
-        self.horizon_eta = horizon_eta
-        self.max_return_horizon = max_return_horizon
-        self.return_horizon = resolve_return_horizon(gamma, td_lambda, return_horizon, horizon_eta, max_return_horizon)
+        self._set_forward_td(td_lambda, return_horizon, horizon_eta, max_return_horizon)
+        self._set_cacla_actor(
+            variance_scaled,
+            actor_update,
+            replay_buffer_size,
+            replay_gradient_steps,
+            replay_batch_size,
+            replay_max_grad_norm,
+            seed,
+        )
         if _init_setup_model:
             self._setup_model()
-
-    def _make_return_estimator(self) -> KBoundedLambdaReturn:
-        # critic target: the K-bounded lambda-return (Forward TD(lambda), van Seijen 2016)
-        return KBoundedLambdaReturn(self.gamma, self.td_lambda, self.return_horizon)
-
-    def _train_log_extras(self) -> None:
-        self.logger.record("train/return_horizon", self.return_horizon)
