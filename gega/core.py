@@ -182,6 +182,19 @@ class GEGA:
         """Whether fitness ``a`` is strictly better than ``b``."""
         return a < b if self.minimise else a > b
 
+    def bound_settles(self, bound: float, stop_at: float | None) -> bool:
+        """
+        Whether a bound settles a child's rejection: a genome whose true fitness is no better than
+        ``bound`` surely fails to beat ``stop_at``, so for that decision the bound is as good as the
+        true fitness (a tie settles it too: a child must be strictly better to be accepted).
+
+        :param bound: a value the genome's true fitness is no better than
+        :param stop_at: the fitness the genome must beat to be accepted (a :attr:`Candidate.stop_at`);
+            None settles nothing
+        :return: True when ``stop_at`` is given and ``bound`` is no better than it
+        """
+        return stop_at is not None and not self.is_better(bound, stop_at)
+
     def _worse_slot(self, parents: tuple[int, int]) -> int:
         """The slot of the worse parent (the second on a tie): the one a child replaces."""
         first, second = parents
@@ -316,10 +329,6 @@ class GEGA:
 
     # ---- replacement and termination ---------------------------------------------------------------
 
-    def _settles(self, bound: float, stop_at: float | None) -> bool:
-        """Whether a genome whose fitness is no better than ``bound`` surely fails to beat ``stop_at``."""
-        return stop_at is not None and not self.is_better(bound, stop_at)
-
     def _complete_round_if_ready(self) -> None:
         round_ = self._round
         if round_ is None or self._completing or any(c.fitness is None for c in round_.children if c.evaluated):
@@ -332,7 +341,7 @@ class GEGA:
                 source is not None
                 and source.pruned
                 and source.index not in self._completing
-                and not self._settles(source.fitness, child.stop_at)  # type: ignore[arg-type]
+                and not self.bound_settles(source.fitness, child.stop_at)  # type: ignore[arg-type]
             ):
                 self._completing.add(source.index)
                 self._requests.append(source)

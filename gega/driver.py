@@ -13,7 +13,7 @@ from concurrent.futures import Executor, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from gega.checkpoint import Checkpoint, read
 from gega.core import GEGA, Candidate
@@ -100,7 +100,7 @@ class _Records:
         """The latest fitness record that answers this request, if any."""
         for record in reversed(self.fitness.get(candidate.index, [])):
             if self._same_genome(record, genome) and (
-                not record.get("pruned") or self.ga._settles(record["fitness"], stop_at)
+                not record.get("pruned") or self.ga.bound_settles(record["fitness"], stop_at)
             ):
                 return record
         return None
@@ -111,7 +111,7 @@ class _Records:
         """The latest run record that answers this request, if any (a pruned run proved its own ``stop_at``)."""
         for record in reversed(self.runs.get((candidate.index, repeat), [])):
             if self._same_genome(record, genome) and (
-                not record.get("pruned") or self.ga._settles(record["stop_at"], stop_at)
+                not record.get("pruned") or self.ga.bound_settles(record["stop_at"], stop_at)
             ):
                 return record
         return None
@@ -140,6 +140,26 @@ def _stop_at(ga: GEGA, candidate: Candidate, pruning: bool) -> float | None:
     if not pruning:
         return None
     return ga.worst_fitness if candidate.pruned or candidate.stop_at is None else candidate.stop_at
+
+
+def _tell_recorded(ga: GEGA, records: _Records, pruning: bool) -> list[tuple[Candidate, float | None]]:
+    """
+    Ask the GA for its next candidates and tell it those whose fitness a record answers.
+
+    :param ga: the GA
+    :param records: the records to answer from
+    :param pruning: whether the candidates' runs get a ``stop_at`` (:func:`_stop_at`)
+    :return: the candidates no record answers, each with the ``stop_at`` to evaluate it with
+    """
+    requests = []
+    for c in ga.ask():
+        stop_at = _stop_at(ga, c, pruning)
+        known = records.fitness_for(c, ga.genome(c), stop_at)
+        if known is None:
+            requests.append((c, stop_at))
+        else:
+            ga.tell(c.index, known["fitness"], pruned=bool(known.get("pruned")))
+    return requests
 
 
 def _result(ga: GEGA, records: _Records) -> Result:
@@ -190,43 +210,9 @@ def load_result(path: str | Path) -> Result:
     records = _Records(ga, header["repeats"], records_list)
     pruning = records.pruning_off is None
     while not ga.done:
-        candidates = ga.ask()
-        missing = False
-        for c in candidates:
-            known = records.fitness_for(c, ga.genome(c), _stop_at(ga, c, pruning))
-            if known is None:
-                missing = True
-            else:
-                ga.tell(c.index, known["fitness"], pruned=bool(known.get("pruned")))
-        if missing:
-            break
+        if _tell_recorded(ga, records, pruning):
+            break  # the checkpoint ends before these candidates' fitness
     return _result(ga, records)
-
-
-def _worker_init() -> None:
-    # one thread per worker process, set before any numerical library starts its thread pool
-    for name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
-        os.environ[name] = "1"
-
-
-def _timed_run(run_fn: Callable[..., Any], genome: dict[str, float], seed: int, stop_at: float | None) -> tuple[Any, float]:
-    start = time.perf_counter()
-    result = run_fn(genome, seed) if stop_at is None else run_fn(genome, seed, stop_at=stop_at)
-    return result, time.perf_counter() - start
-
-
-class _InlineExecutor(Executor):
-    """Runs each task in this process when it is submitted (``workers=1``)."""
-
-    def submit(self, fn, /, *args, **kwargs):  # type: ignore[override]
-        future: Future = Future()
-        try:
-            future.set_result(fn(*args, **kwargs))
-        except BaseException as error:
-            if isinstance(error, KeyboardInterrupt):
-                raise
-            future.set_exception(error)
-        return future
 
 
 def _progress(ga: GEGA, verbose: int):
@@ -292,22 +278,12 @@ def run(
     records = _Records(ga, fit.repeats, log.records if log else [])
     pruning = prune and fit.prunable and records.pruning_off is None
 
-    own_pool = executor is None and workers > 1
-    if executor is None:
-        executor = _make_pool(workers) if own_pool else _InlineExecutor()
     bar = _progress(ga, verbose)
     try:
-        while not ga.done:
-            to_run = []
-            for c in ga.ask():
-                stop_at = _stop_at(ga, c, pruning)
-                known = records.fitness_for(c, ga.genome(c), stop_at)
-                if known is not None:
-                    ga.tell(c.index, known["fitness"], pruned=bool(known.get("pruned")))
-                else:
-                    to_run.append((c, stop_at))
-            if to_run:
-                executor, invalid = _evaluate(ga, fit, to_run, executor, own_pool, workers, records, log)
+        with _WorkerPool(workers, executor) as pool:
+            evaluator = _Evaluator(ga, fit, records, log, pool)
+            while not ga.done:
+                invalid = evaluator.evaluate(_tell_recorded(ga, records, pruning))
                 if invalid is not None:
                     # a pruned decision may be wrong: replay the whole study without pruning
                     pruning = False
@@ -316,21 +292,15 @@ def run(
                     if bar is not None:
                         bar.reset()
                     continue
-            if bar is not None and ga.population:
-                bar.set_postfix(best=f"{ga.best.fitness:.6g}", refresh=False)
-                bar.update(ga.generation - bar.n)
+                if bar is not None and ga.population:
+                    bar.set_postfix(best=f"{ga.best.fitness:.6g}", refresh=False)
+                    bar.update(ga.generation - bar.n)
     finally:
         if bar is not None:
             bar.close()
-        if own_pool:
-            executor.shutdown(cancel_futures=True)
         if log:
             log.close()
     return _result(ga, records)
-
-
-def _make_pool(workers: int) -> ProcessPoolExecutor:
-    return ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"), initializer=_worker_init)
 
 
 def _write(record: dict[str, Any], records: _Records, log: Checkpoint | None) -> None:
@@ -339,128 +309,252 @@ def _write(record: dict[str, Any], records: _Records, log: Checkpoint | None) ->
     records.add(record)
 
 
-def _error_text(error: BaseException) -> str:
-    return "".join(traceback.format_exception_only(error)).strip()
+# ---- the worker pool ----------------------------------------------------------------------------
 
 
-def _evaluate(
-    ga: GEGA,
-    fit: FitnessByApproximation,
-    requests: list[tuple[Candidate, float | None]],
-    executor: Executor,
-    own_pool: bool,
-    workers: int,
-    records: _Records,
-    log: Checkpoint | None,
-) -> tuple[Executor, str | None]:
-    """
-    Run the requests' missing runs, record each as it finishes, tell the GA each candidate whose
-    runs are all in. Returns the executor to go on with, and why pruning is not exact if a run or a
-    combine found out (then nothing more is told: the study is to be replayed without pruning).
-    """
-    invalid: list[str] = []
+def _worker_init() -> None:
+    # one thread per worker process, set before any numerical library starts its thread pool
+    for name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ[name] = "1"
 
-    def tell_if_complete(c: Candidate, stop_at: float | None) -> None:
-        """Once all runs of a candidate are recorded: combine them, record the fitness, tell the GA."""
-        genome = ga.genome(c)
-        own = [records.run_for(c, r, genome, stop_at) for r in range(fit.repeats)]
-        if invalid or any(r is None for r in own):
-            return
-        value, error, pruned = ga.worst_fitness, None, False
-        if not any(r["error"] for r in own):  # type: ignore[index]
-            results = [Pruned(r["result"]) if r.get("pruned") else r["result"] for r in own]  # type: ignore[union-attr,index]
-            pruned = any(isinstance(r, Pruned) for r in results)
-            try:
-                value = float(fit.combine(results))
-            except PruningError as failure:
-                if stop_at is None:  # no bound was used: an error like any other
-                    value, error, pruned = ga.worst_fitness, "combine: " + _error_text(failure), False
-                else:
-                    invalid.append(f"candidate {c.index}: {failure}")
-                    return
-            except Exception as failure:  # a combine that fails is a failed evaluation, recorded as such
-                value, error, pruned = ga.worst_fitness, "combine: " + _error_text(failure), False
-            if pruned and (math.isnan(value) or not ga._settles(value, stop_at)):
-                invalid.append(f"candidate {c.index}: combine gave the bound {value!r}, not settled by stop_at={stop_at!r}")
-                return
-        _write(
-            dict(type="fitness", candidate=c.index, genome=genome, stop_at=stop_at, fitness=value, pruned=pruned, error=error),
-            records,
-            log,
-        )
-        ga.tell(c.index, value, pruned=pruned)
 
-    def record(
-        c: Candidate, stop_at: float | None, repeat: int, seed: int, result: Any, error: str | None, wall_time: float | None
-    ) -> None:
-        pruned = isinstance(result, Pruned)
-        entry = dict(
-            type="run",
-            candidate=c.index,
-            repeat=repeat,
-            seed=seed,
-            genome=ga.genome(c),
-            stop_at=stop_at,
-            pruned=pruned,
-            result=result.result if pruned else result,
-            error=error,
-            wall_time=wall_time,
-        )
-        _write(entry, records, log)
-        tell_if_complete(c, stop_at)
+def _make_pool(workers: int) -> ProcessPoolExecutor:
+    """A new pool of ``workers`` one-thread processes (spawned, not forked: forking a process that runs threads is unsafe)."""
+    return ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"), initializer=_worker_init)
 
-    tasks = []
-    for c, stop_at in requests:
-        genome = ga.genome(c)
-        missing = [r for r in range(fit.repeats) if records.run_for(c, r, genome, stop_at) is None]
-        tasks += [(c, stop_at, r, run_seed(ga.seed, c.index, r)) for r in missing]
-        if not missing:  # every run was recorded before a kill, the fitness line was not
-            tell_if_complete(c, stop_at)
 
-    def submit(c: Candidate, stop_at: float | None, seed: int) -> Future:
+class _InlineExecutor(Executor):
+    """Runs each task in this process when it is submitted (``workers=1``)."""
+
+    def submit(self, fn, /, *args, **kwargs):  # type: ignore[override]
+        future: Future = Future()
         try:
-            return executor.submit(_timed_run, fit.run, ga.genome(c), seed, stop_at)
+            future.set_result(fn(*args, **kwargs))
+        except BaseException as error:
+            if isinstance(error, KeyboardInterrupt):
+                raise
+            future.set_exception(error)
+        return future
+
+
+class _WorkerPool:
+    """
+    Where the runs go, as a context manager: the executor given, or else the driver's own, this
+    process for ``workers=1`` and a pool of ``workers`` processes otherwise. A dead worker breaks a
+    process pool for good: :meth:`replace` starts a new one. The driver's own process pool is shut
+    down on leaving the ``with`` block; an executor given is left running.
+
+    :param workers: with no ``executor``: 1 runs in this process, N > 1 in a pool of N processes
+    :param executor: any ``concurrent.futures.Executor`` to submit to instead
+    """
+
+    def __init__(self, workers: int, executor: Executor | None = None) -> None:
+        self.workers = workers
+        #: whether the pool is the driver's own process pool, the tasks of which may be run again in a new one
+        self.owned = executor is None and workers > 1
+        if executor is None:
+            executor = _make_pool(workers) if self.owned else _InlineExecutor()
+        self._executor = executor
+
+    def __enter__(self) -> _WorkerPool:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.shutdown()
+
+    def submit(self, fn: Callable[..., Any], *args: Any) -> Future:
+        """
+        Submit ``fn(*args)``. A broken pool's refusal comes back as a failed future, like the tasks
+        the pool held when it broke, so that the caller handles both in one place.
+
+        :param fn: the task (picklable for a process pool)
+        :param args: its arguments
+        :return: the task's future
+        """
+        try:
+            return self._executor.submit(fn, *args)
         except BrokenProcessPool as error:
             future: Future = Future()
             future.set_exception(error)
             return future
 
-    def collect(future: Future, c: Candidate, stop_at: float | None, repeat: int, seed: int, retry_lost: bool) -> bool:
+    def replace(self) -> None:
+        """Shut the current pool down, cancelling what it still holds, and go on in a new process pool."""
+        self._executor.shutdown(cancel_futures=True)
+        self._executor = _make_pool(self.workers)
+
+    def shutdown(self) -> None:
+        """Shut the driver's own process pool down, cancelling what it still holds."""
+        if self.owned:
+            self._executor.shutdown(cancel_futures=True)
+
+
+# ---- evaluating candidates ----------------------------------------------------------------------
+
+
+class _Task(NamedTuple):
+    """One run of a candidate."""
+
+    candidate: Candidate
+    stop_at: float | None
+    repeat: int
+    seed: int
+
+
+def _timed_run(run_fn: Callable[..., Any], genome: dict[str, float], seed: int, stop_at: float | None) -> tuple[Any, float]:
+    start = time.perf_counter()
+    result = run_fn(genome, seed) if stop_at is None else run_fn(genome, seed, stop_at=stop_at)
+    return result, time.perf_counter() - start
+
+
+def _error_text(error: BaseException) -> str:
+    return "".join(traceback.format_exception_only(error)).strip()
+
+
+class _Evaluator:
+    """
+    Evaluates the candidates no record answers: runs their missing runs in the pool, records each
+    run as it finishes and each candidate's fitness once its runs are all in, and tells the GA.
+
+    :param ga: the GA the candidates come from
+    :param fit: the fitness
+    :param records: the records so far, to which every new record is added
+    :param log: the checkpoint every new record is written to (None: no checkpoint)
+    :param pool: where the runs go
+    """
+
+    def __init__(
+        self, ga: GEGA, fit: FitnessByApproximation, records: _Records, log: Checkpoint | None, pool: _WorkerPool
+    ) -> None:
+        self.ga = ga
+        self.fit = fit
+        self.records = records
+        self.log = log
+        self.pool = pool
+        self._invalid: list[str] = []  # why pruning is not exact, as found out by the current evaluate()
+
+    def evaluate(self, requests: list[tuple[Candidate, float | None]]) -> str | None:
+        """
+        Run the requests' missing runs, record each as it finishes, tell the GA each candidate whose
+        runs are all in.
+
+        :param requests: the candidates, each with the ``stop_at`` its runs get
+        :return: why pruning is not exact if a run or a combine found out (then nothing more is told:
+            the study is to be replayed without pruning), else None
+        """
+        self._invalid = []
+        lost = self._run_together(self._missing_runs(requests))
+        self._run_one_at_a_time(lost)
+        return self._invalid[0] if self._invalid else None
+
+    def _missing_runs(self, requests: list[tuple[Candidate, float | None]]) -> list[_Task]:
+        """The runs no record answers; a candidate with none missing is told right away."""
+        tasks = []
+        for c, stop_at in requests:
+            genome = self.ga.genome(c)
+            missing = [r for r in range(self.fit.repeats) if self.records.run_for(c, r, genome, stop_at) is None]
+            tasks += [_Task(c, stop_at, r, run_seed(self.ga.seed, c.index, r)) for r in missing]
+            if not missing:  # every run was recorded before a kill, the fitness line was not
+                self._tell_if_complete(c, stop_at)
+        return tasks
+
+    def _run_together(self, tasks: list[_Task]) -> list[_Task]:
+        """Run the tasks in parallel, collecting them in a fixed order; returns those whose worker died."""
+        futures = {self._submit(task): task for task in tasks}
+        lost = []
+        pending = set(futures)
+        while pending:
+            finished, pending = wait(pending, return_when="FIRST_COMPLETED")
+            for future in sorted(finished, key=lambda f: (futures[f].candidate.index, futures[f].repeat)):
+                if not self._collect(future, futures[future], retry_lost=self.pool.owned):
+                    lost.append(futures[future])
+        return lost
+
+    def _run_one_at_a_time(self, lost: list[_Task]) -> None:
+        # A dead worker breaks the whole pool, and every task it held fails with it: retry those one
+        # at a time in a new pool, so that only the task that kills its worker is recorded as failed.
+        if lost:
+            self.pool.replace()
+        for task in lost:
+            if not self._collect(self._submit(task), task, retry_lost=False):
+                self.pool.replace()
+
+    def _submit(self, task: _Task) -> Future:
+        return self.pool.submit(_timed_run, self.fit.run, self.ga.genome(task.candidate), task.seed, task.stop_at)
+
+    def _collect(self, future: Future, task: _Task, retry_lost: bool) -> bool:
         """Record a finished task; False if its worker died (then it is recorded only if not ``retry_lost``)."""
         try:
             result, wall_time = future.result()
         except BrokenProcessPool:
             if not retry_lost:
-                record(c, stop_at, repeat, seed, None, "the worker process died", None)
+                self._record(task, error="the worker process died")
             return False
         except PruningError as error:
-            if stop_at is None:  # no bound was used: an error like any other
-                record(c, stop_at, repeat, seed, None, _error_text(error), None)
+            if task.stop_at is None:  # no bound was used: an error like any other
+                self._record(task, error=_error_text(error))
             else:  # not recorded: the run is made again, whole, once pruning is off
-                invalid.append(f"candidate {c.index}, run {repeat}: {error}")
+                self._invalid.append(f"candidate {task.candidate.index}, run {task.repeat}: {error}")
         except Exception as error:  # recorded; the genome gets the worst fitness
-            record(c, stop_at, repeat, seed, None, _error_text(error), None)
+            self._record(task, error=_error_text(error))
         else:
-            record(c, stop_at, repeat, seed, result, None, wall_time)
+            self._record(task, result, wall_time=wall_time)
         return True
 
-    futures = {submit(c, stop_at, seed): (c, stop_at, r, seed) for c, stop_at, r, seed in tasks}
-    lost = []
-    pending = set(futures)
-    while pending:
-        finished, pending = wait(pending, return_when="FIRST_COMPLETED")
-        for future in sorted(finished, key=lambda f: (futures[f][0].index, futures[f][2])):
-            if not collect(future, *futures[future], retry_lost=own_pool):
-                lost.append(futures[future])
-    # A dead worker breaks the whole pool, and every task it held fails with it: retry those one
-    # at a time in a new pool, so that only the task that kills its worker is recorded as failed.
-    broken = bool(lost)
-    for c, stop_at, repeat, seed in lost:
-        if broken:
-            executor.shutdown(cancel_futures=True)
-            executor = _make_pool(workers)
-        broken = not collect(submit(c, stop_at, seed), c, stop_at, repeat, seed, retry_lost=False)
-    if broken:
-        executor.shutdown(cancel_futures=True)
-        executor = _make_pool(workers)
-    return executor, invalid[0] if invalid else None
+    def _record(self, task: _Task, result: Any = None, error: str | None = None, wall_time: float | None = None) -> None:
+        pruned = isinstance(result, Pruned)
+        entry = dict(
+            type="run",
+            candidate=task.candidate.index,
+            repeat=task.repeat,
+            seed=task.seed,
+            genome=self.ga.genome(task.candidate),
+            stop_at=task.stop_at,
+            pruned=pruned,
+            result=result.result if pruned else result,
+            error=error,
+            wall_time=wall_time,
+        )
+        _write(entry, self.records, self.log)
+        self._tell_if_complete(task.candidate, task.stop_at)
+
+    def _tell_if_complete(self, c: Candidate, stop_at: float | None) -> None:
+        """Once all runs of a candidate are recorded: combine them, record the fitness, tell the GA."""
+        genome = self.ga.genome(c)
+        own = [self.records.run_for(c, r, genome, stop_at) for r in range(self.fit.repeats)]
+        if self._invalid or any(r is None for r in own):
+            return
+        fitness = self._combine(c, stop_at, own)  # type: ignore[arg-type]
+        if fitness is None:
+            return
+        value, error, pruned = fitness
+        _write(
+            dict(type="fitness", candidate=c.index, genome=genome, stop_at=stop_at, fitness=value, pruned=pruned, error=error),
+            self.records,
+            self.log,
+        )
+        self.ga.tell(c.index, value, pruned=pruned)
+
+    def _combine(
+        self, c: Candidate, stop_at: float | None, runs: list[dict[str, Any]]
+    ) -> tuple[float, str | None, bool] | None:
+        """
+        The candidate's fitness from the records of its runs, with its error and whether it is a
+        bound; None if pruning turned out not to be exact (noted in ``_invalid``).
+        """
+        if any(r["error"] for r in runs):
+            return self.ga.worst_fitness, None, False
+        results = [Pruned(r["result"]) if r.get("pruned") else r["result"] for r in runs]
+        pruned = any(isinstance(r, Pruned) for r in results)
+        try:
+            value = float(self.fit.combine(results))
+        except Exception as failure:
+            if isinstance(failure, PruningError) and stop_at is not None:
+                self._invalid.append(f"candidate {c.index}: {failure}")
+                return None
+            # a combine that fails is a failed evaluation, recorded as such (a PruningError too when no bound was used)
+            return self.ga.worst_fitness, "combine: " + _error_text(failure), False
+        if pruned and (math.isnan(value) or not self.ga.bound_settles(value, stop_at)):
+            self._invalid.append(f"candidate {c.index}: combine gave the bound {value!r}, not settled by stop_at={stop_at!r}")
+            return None
+        return value, None, pruned

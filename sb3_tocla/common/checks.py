@@ -4,9 +4,28 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+from gymnasium import spaces
 from stable_baselines3.common.type_aliases import Schedule
 
-__all__ = ["check_learning_rate", "check_range"]
+__all__ = ["check_learning_rate", "check_range", "check_spaces"]
+
+
+def check_spaces(algorithm: str, observation_space: spaces.Space, action_space: spaces.Space) -> None:
+    """
+    Refuse spaces the algorithms cannot learn with: both must be one-dimensional Boxes, the action
+    Box with finite bounds (the actor's mean is squashed into them, and its head is a flat vector).
+
+    :param algorithm: the algorithm's name, for the message
+    :param observation_space: the env's observation space
+    :param action_space: the env's action space
+    """
+    if not isinstance(action_space, spaces.Box):
+        raise ValueError(f"{algorithm} needs a continuous action space (gymnasium.spaces.Box), got {action_space}")
+    if len(action_space.shape) != 1 or not np.all(np.isfinite(action_space.low) & np.isfinite(action_space.high)):
+        raise ValueError(f"{algorithm} needs a one-dimensional Box action space with finite bounds, got {action_space}")
+    if not (isinstance(observation_space, spaces.Box) and len(observation_space.shape) == 1):
+        raise ValueError(f"{algorithm} needs a one-dimensional Box observation space, got {observation_space}")
 
 
 def check_learning_rate(name: str, value: float | Schedule) -> None:

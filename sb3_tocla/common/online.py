@@ -20,14 +20,13 @@ from typing import Any, ClassVar, Protocol, TypeVar
 
 import numpy as np
 import torch as th
-from gymnasium import spaces
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import FloatSchedule, safe_mean
 
-from sb3_tocla.common.checks import check_learning_rate, check_range
+from sb3_tocla.common.checks import check_learning_rate, check_range, check_spaces
 from sb3_tocla.common.learners import DivergenceError, Learner, make_learner
 from sb3_tocla.common.policies import OnlineActorCriticPolicy
 
@@ -137,24 +136,8 @@ class OnlineActorCritic(BaseAlgorithm):
             support_multi_env=True,
             seed=seed,
         )
-        if self.env is not None and not isinstance(self.action_space, spaces.Box):
-            raise ValueError(
-                f"{type(self).__name__} needs a continuous action space (gymnasium.spaces.Box), got {self.action_space}"
-            )
-        if self.env is not None and (
-            len(self.action_space.shape) != 1
-            or not np.all(np.isfinite(self.action_space.low) & np.isfinite(self.action_space.high))
-        ):
-            # the actor's mean is squashed into the bounds, and the policy's head is a flat vector
-            raise ValueError(
-                f"{type(self).__name__} needs a one-dimensional Box action space with finite bounds, got {self.action_space}"
-            )
-        if self.env is not None and not (
-            isinstance(self.observation_space, spaces.Box) and len(self.observation_space.shape) == 1
-        ):
-            raise ValueError(
-                f"{type(self).__name__} needs a one-dimensional Box observation space, got {self.observation_space}"
-            )
+        if self.env is not None:
+            check_spaces(type(self).__name__, self.observation_space, self.action_space)
         check_learning_rate("actor_learning_rate", actor_learning_rate)
         check_learning_rate("critic_learning_rate", critic_learning_rate)
         check_range("gamma", gamma, 0.0, 1.0)
