@@ -1,10 +1,13 @@
 """The K-bounded lambda-return against its definition, computed by brute force."""
 
 import math
+import sys
+from fractions import Fraction
 
 import numpy as np
 import pytest
 
+from sb3_tocla import FAC
 from sb3_tocla.common.lambda_return import KBoundedLambdaReturn, OneStepReturn, return_horizon
 
 
@@ -138,3 +141,167 @@ def test_estimator_bad_horizon():
         KBoundedLambdaReturn(0.99, 0.5, 0)
     with pytest.raises(ValueError, match="return_horizon"):
         KBoundedLambdaReturn(0.99, 0.0, 3)
+
+
+def exact_targets(rewards, values, terminated, gamma, lam, horizon):
+    """
+    The definition, term by term, in exact rational arithmetic from the float inputs: for each state
+    p, ``(G_p, S_p)`` as ``(numerator, denominator)`` integer pairs, S_p being the sum of the
+    absolute values of the terms c^(k-p) R_{k+1}, c^(k-p) gamma (1 - lam) V(S_{k+1}) and
+    c^(h-p) V(S_h), c = gamma lam.
+
+    Every float is a dyadic rational, so all the terms have power-of-two denominators; they are
+    summed as integers over one common denominator D, exactly as ``Fraction`` would sum them but
+    without its gcd on numbers of 20,000 bits (c^200 alone has that many), which would take minutes.
+    """
+    T = len(rewards)
+    g, lam_ = Fraction(gamma), Fraction(lam)
+    c, w = g * lam_, g * (1 - lam_)
+    r = [Fraction(x) for x in rewards]
+    v = [Fraction(x) for x in values]  # v[k] is V(S_{k+1})
+    if terminated:
+        v[-1] = Fraction(0)
+    wv = [w * x for x in v]
+    n_max = min(horizon, T)
+    # c^j = c_num^j / c_den^j in lowest terms; over the common c_den^n_max its numerator is pow_int[j]
+    pow_int = [c.numerator**j * c.denominator ** (n_max - j) for j in range(n_max + 1)]
+    d_rest = max(x.denominator for x in r + v + wv)  # all powers of two: the largest is their lcm
+    r_int, v_int, wv_int = ([x.numerator * (d_rest // x.denominator) for x in xs] for xs in (r, v, wv))
+    denominator = c.denominator**n_max * d_rest
+    out = []
+    for p in range(T):
+        h = min(p + horizon, T)
+        g_num = s_num = 0
+        for k in range(p, h):
+            a = pow_int[k - p]
+            g_num += a * (r_int[k] + wv_int[k])
+            s_num += a * (abs(r_int[k]) + abs(wv_int[k]))
+        g_num += pow_int[h - p] * v_int[h - 1]
+        s_num += pow_int[h - p] * abs(v_int[h - 1])
+        out.append(((g_num, denominator), (s_num, denominator)))
+    return out
+
+
+def relative_errors(got, rewards, values, terminated, gamma, lam, horizon):
+    """|G - G_exact| / max(S, tiny) for each target, exactly rounded to a float."""
+    errors = []
+    for (_, target), ((g_num, den), (s_num, _)) in zip(
+        got, exact_targets(rewards, values, terminated, gamma, lam, horizon), strict=True
+    ):
+        if not math.isfinite(target):
+            errors.append(math.inf)
+            continue
+        t_num, t_den = Fraction(target).as_integer_ratio()
+        error = abs(t_num * den - g_num * t_den) / (t_den * den)  # int / int rounds correctly
+        errors.append(error / max(s_num / den, sys.float_info.min))
+    return errors
+
+
+def check_against_exact(estimator, rng, lengths, terminated, *, positive=False):
+    """
+    Feed one estimator (reused: it must restart by itself) episodes of the given lengths and check
+    every target against the exact definition: |G - G_exact| <= 1e-9 max(S, tiny), S the sum of the
+    absolute values of the terms. Scaling by S rather than |G_exact| is needed because random signs
+    make the terms cancel now and then, and no float sum keeps a relative error bound through
+    cancellation; with ``positive`` rewards and values every term is >= 0, S = G_exact, and the
+    check is the plain relative one, |G - G_exact| <= 1e-9 |G_exact|.
+    """
+    gamma, lam, horizon = estimator.gamma, estimator.td_lambda, estimator.horizon
+    worst = 0.0
+    for length in lengths:
+        if positive:
+            rewards, values = rng.uniform(0, 1, size=length).tolist(), rng.uniform(0, 10, size=length).tolist()
+        else:
+            rewards, values = rng.normal(size=length).tolist(), (rng.normal(size=length) * 10).tolist()
+        got = run_episode(estimator, rewards, values, terminated)
+        assert [i for i, _ in got] == list(range(length))
+        assert len(estimator) == 0
+        errors = relative_errors(got, rewards, values, terminated, gamma, lam, horizon)
+        worst = max(worst, *errors)
+        assert worst <= 1e-9, f"gamma {gamma!r} lambda {lam!r} K {horizon} T {length}: relative error {worst:.3g}"
+    return worst
+
+
+def lengths_around(horizon, rng):
+    """Episode lengths shorter than K, equal, longer and much longer."""
+    lengths = [
+        1,
+        2,
+        horizon - 1,
+        horizon,
+        horizon + 1,
+        2 * horizon + 3,
+        3 * horizon + 7,
+        int(rng.integers(1, 4 * horizon + 2)),
+    ]
+    return [n for n in lengths if n >= 1]
+
+
+def random_gamma_lambda(rng):
+    """gamma and lambda uniform in [0, 1], each exactly 0 or 1 a fifth of the time."""
+    return [float(rng.choice([0.0, 1.0])) if rng.random() < 0.2 else float(rng.random()) for _ in range(2)]
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_exact_for_random_horizon(seed):
+    """Random gamma, lambda (endpoints included) and K in 1..200, terminated and truncated."""
+    rng = np.random.default_rng(1000 + seed)
+    gamma, lam = random_gamma_lambda(rng)
+    horizon = 1 if gamma * lam == 0.0 else int(rng.integers(1, 201))
+    for terminated in (True, False):
+        estimator = KBoundedLambdaReturn(gamma, lam, horizon)
+        check_against_exact(estimator, rng, lengths_around(horizon, rng), terminated)
+        check_against_exact(estimator, rng, lengths_around(horizon, rng), terminated, positive=True)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_exact_for_derived_horizon(seed):
+    """K from return_horizon, with small and tiny eta and a cap of 200."""
+    rng = np.random.default_rng(2000 + seed)
+    gamma, lam = random_gamma_lambda(rng)
+    eta = float(rng.choice([0.01, 1e-6, 1e-12]))
+    horizon = return_horizon(gamma, lam, eta=eta, max_horizon=200)
+    for terminated in (True, False):
+        estimator = KBoundedLambdaReturn(gamma, lam, horizon)
+        check_against_exact(estimator, rng, lengths_around(horizon, rng), terminated)
+        check_against_exact(estimator, rng, lengths_around(horizon, rng), terminated, positive=True)
+
+
+@pytest.mark.parametrize(
+    "gamma, lam, horizon",
+    [
+        # relative errors measured on the former running return, shifted by dividing by gamma lambda
+        (0.5, 0.1, 25),  # 2e39
+        (0.99, 0.0413122279, 16),  # FAC's lambda with K = 16: 3.6e25
+        (0.99, 0.5306405172, 50),  # TOCLA's lambda with K = 50: 0.14
+        (1.0, 1.0, 200),  # no decay: plain sums of up to K rewards
+        (1.0, 0.0, 1),
+        (0.0, 1.0, 1),
+        (0.0, 0.0, 1),
+        (0.99, 1.0, 120),
+        (1.0, 0.3, 40),
+        (1e-3, 1e-3, 60),  # c^59 is far below the smallest float
+    ],
+)
+def test_exact_for_measured_and_extreme_cases(gamma, lam, horizon):
+    """Cases the former estimator got wrong, the endpoints of gamma and lambda, and episodes of 1000 steps."""
+    rng = np.random.default_rng(7)
+    for terminated in (True, False):
+        estimator = KBoundedLambdaReturn(gamma, lam, horizon)
+        lengths = [*lengths_around(horizon, rng), 1000]
+        check_against_exact(estimator, rng, lengths, terminated)
+        check_against_exact(estimator, rng, lengths, terminated, positive=True)
+
+
+def test_fac_learns_with_a_horizon_longer_than_the_episode():
+    """
+    MountainCarContinuous-v0's episodes last 999 steps: with K = 1000 (used as given, not capped by
+    max_return_horizon) no target is ready before the episode ends, and each end hands out 999 of
+    them at once. A running return shifted by dividing by gamma lambda overflowed there, and the
+    actor's loss became NaN.
+    """
+    model = FAC("MlpPolicy", "MountainCarContinuous-v0", return_horizon=1000, policy_kwargs=dict(net_arch=[32, 32]), seed=0)
+    assert model.return_horizon == 1000
+    model.learn(2500)
+    assert model.num_timesteps == 2500
+    assert all(math.isfinite(p.abs().max().item()) for p in model.policy.parameters())

@@ -12,15 +12,18 @@ lambda-return. For the state observed at time p, with horizon h = min(p + K, T):
     G_p   = sum_{k=p}^{h-1} (gamma lambda)^(k-p) rho_k + (gamma lambda)^(h-p) V(S_h)
 
 where every V(S_k) is the value computed once, when S_k was observed, V(S_T) = 0 when the episode
-terminated and the bootstrapped value when it was truncated. Equivalently
-G_p = V_p + sum (gamma lambda)^(k-p) delta'_k with delta'_k = R_{k+1} + gamma V_{k+1} - V_k, in
-which V_p cancels: that is why the estimator never needs V(S_0).
+terminated and the bootstrapped value when it was truncated. G_p needs no V(S_p), so the estimator
+never needs V(S_0).
+
+:class:`KBoundedLambdaReturn` forms each target from these terms with products and sums only, by
+backward (Horner) passes ``g <- rho_k + gamma lambda g``: O(1) work per step on average, O(K) at
+worst, O(K) memory, and no division by gamma lambda, so the rounding error stays of order K 2^-53
+times the sum of the terms' absolute values whatever gamma, lambda and K.
 """
 
 from __future__ import annotations
 
 import math
-from collections import deque
 
 __all__ = ["KBoundedLambdaReturn", "OneStepReturn", "return_horizon"]
 
@@ -87,17 +90,23 @@ class OneStepReturn:
 
 class KBoundedLambdaReturn:
     """
-    The K-bounded lambda-return of Forward TD(lambda), computed incrementally: O(1) work per step
-    and O(K) memory.
+    The K-bounded lambda-return of Forward TD(lambda), computed incrementally: O(1) work per step on
+    average, O(K) at worst, and O(K) memory.
 
-    Feed every transition with :meth:`step`; from the K-th step of an episode on, each step makes the
-    target of the state observed K steps before ready, and the end of an episode (terminated or
-    truncated) makes all the remaining ones ready, oldest first. The estimator then starts a new
-    episode by itself.
+    Feed every transition with :meth:`step`; from the K-th step of an episode on, each step (the one
+    that observes S_{p+K}) makes the target of the state S_p ready, and the end of an episode
+    (terminated or truncated) makes all the remaining ones ready, oldest first. The estimator then
+    starts a new episode by itself.
 
-    Between exact re-synchronisations (every K steps) the running return is shifted by one state
-    with ``U <- (U - rho_p) / (gamma lambda)``, which amplifies rounding by up to 1 / eta: all of it
-    is kept in float64.
+    With c = gamma lambda, G_p is the composition of the affine maps ``x -> rho_k + c x``,
+    k = p .. h-1, applied to V(S_h). The queued states form a queue of two stacks: the newest are
+    folded into one map as they arrive; the oldest are kept each with its composition through the
+    last of them, built by one backward (Horner) pass when the oldest stack runs empty, once every K
+    steps; and an episode end takes one backward pass over the newest. Every target is thus a sum of
+    the terms c^(k-p) R_{k+1}, c^(k-p) gamma (1 - lambda) V(S_{k+1}) and c^(h-p) V(S_h), formed with
+    products and sums only, never a subtraction of running sums nor a division, so its rounding
+    error is of order K 2^-53 times the sum of the terms' absolute values, and as small relative to
+    the target itself when the terms do not cancel. All of it is kept in float64.
 
     :param gamma: discount factor, in [0, 1]
     :param td_lambda: lambda, in [0, 1]
@@ -113,24 +122,24 @@ class KBoundedLambdaReturn:
         self.gamma = float(gamma)
         self.td_lambda = float(td_lambda)
         self.horizon = int(horizon)
-        self._decay = self.gamma * self.td_lambda
-        self._c_final = self._decay ** (self.horizon - 1)
+        self._decay = self.gamma * self.td_lambda  # c
+        self._value_weight = self.gamma * (1.0 - self.td_lambda)
         self.reset()
 
     def reset(self) -> None:
         """Forget the current episode (call after an environment reset)."""
-        self._rhos: deque[float] = deque()
+        # the oldest queued states, the oldest last: (b, a) such that x -> b + a x is the composition
+        # of that state's map through the map of the newest state in this list
+        self._front: list[tuple[float, float]] = []
+        # the newest queued states' rho, oldest first, and x -> back_b + back_a x, their composition
+        self._back: list[float] = []
+        self._back_b = 0.0
+        self._back_a = 1.0
         self._oldest = 0  # index of the oldest state whose target is not yet handed out
-        self._u = 0.0  # the return of the oldest queued state, once ready
-        self._u_sync = 0.0  # the return being built for the next re-synchronisation
-        self._i = 0
-        self._c = 1.0
-        self._v_cur = 0.0
-        self._ready = False
 
     def __len__(self) -> int:
         """Number of states waiting for their target."""
-        return len(self._rhos)
+        return len(self._front) + len(self._back)
 
     def step(self, reward: float, next_value: float, terminated: bool, truncated: bool) -> list[tuple[int, float]]:
         """
@@ -147,36 +156,51 @@ class KBoundedLambdaReturn:
         if terminated:
             next_value = 0.0
         decay = self._decay
-        self._rhos.append(reward + self.gamma * (1.0 - self.td_lambda) * next_value)
-        d = reward + self.gamma * next_value - self._v_cur
-        self._v_cur = next_value
-        if self._i == self.horizon - 1:
-            # exact re-sync: U_sync holds the full K-step return of the oldest state
-            self._u = self._u_sync
-            self._u_sync = next_value
-            self._i = 0
-            self._c = 1.0
-            self._ready = True
-        else:
-            self._u_sync += self._c * d
-            self._i += 1
-            self._c *= decay
+        rho = reward + self._value_weight * next_value
+        if self.horizon == 1:
+            index = self._oldest
+            self._oldest = 0 if (terminated or truncated) else index + 1
+            return [(index, rho + decay * next_value)]
+        back, front = self._back, self._front
+        back.append(rho)
         ready: list[tuple[int, float]] = []
-        if self._ready:
-            self._u += self._c_final * d
-            ready.append(self._pop())
+        if len(front) + len(back) < self.horizon:
+            back_a = self._back_a
+            self._back_b += back_a * rho
+            self._back_a = back_a * decay
+        else:
+            # this step observes S_{p+K} of the oldest state p: G_p = (maps p .. t)(V(S_{t+1}))
+            if front:
+                tail = self._back_b + self._back_a * (rho + decay * next_value)
+                self._back_b += self._back_a * rho
+                self._back_a *= decay
+            else:
+                # the oldest stack is empty: fold all K queued states into it
+                b, a = 0.0, 1.0
+                for x in reversed(back):
+                    b = x + decay * b
+                    a *= decay
+                    front.append((b, a))
+                back.clear()
+                self._back_b, self._back_a = 0.0, 1.0
+                tail = next_value
+            b, a = front.pop()
+            ready.append((self._oldest, b + a * tail))
+            self._oldest += 1
         if terminated or truncated:
-            if not self._ready:
-                self._u = self._u_sync
-            while self._rhos:
-                ready.append(self._pop())
+            ready += self._flush(next_value)
             self.reset()
         return ready
 
-    def _pop(self) -> tuple[int, float]:
-        index, target = self._oldest, self._u
-        rho = self._rhos.popleft()
-        self._oldest += 1
-        if self.horizon != 1:
-            self._u = (self._u - rho) / self._decay
-        return index, target
+    def _flush(self, last_value: float) -> list[tuple[int, float]]:
+        """The targets of all queued states, oldest first, with h = T and V(S_T) = ``last_value``."""
+        decay = self._decay
+        newest = []
+        g = last_value
+        for rho in reversed(self._back):
+            g = rho + decay * g
+            newest.append(g)
+        # g is now the target of the oldest state of the newest stack, or V(S_T) when it is empty
+        targets = [b + a * g for b, a in reversed(self._front)]
+        targets += reversed(newest)
+        return list(enumerate(targets, start=self._oldest))
