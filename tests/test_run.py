@@ -5,11 +5,13 @@ import itertools
 import numpy as np
 import pytest
 from conftest import ALGOS, SMALL_NET, MoveToTarget
+from gymnasium import spaces
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-from sb3_tocla import FAC, TOCLA
+from sb3_tocla import AC, CACLA, FAC, TOCLA
+from sb3_tocla.common.policies import observation_scaling
 
 
 @pytest.mark.parametrize("algo", ALGOS)
@@ -117,6 +119,99 @@ def test_observation_scaling():
     np.testing.assert_allclose(scaled.numpy(), [[-1, -1], [1, 1], [0, 0]], atol=1e-6)
     raw = TOCLA("MlpPolicy", "MountainCarContinuous-v0", normalize_observations=False)
     np.testing.assert_allclose(raw.policy.scale_observation(th.as_tensor(low[None])).numpy(), low[None])
+
+
+class Bounded(MoveToTarget):
+    """MoveToTarget with an observation box of +-3.4e38 (a stand-in for unbounded) on a second dimension."""
+
+    def __init__(self):
+        super().__init__()
+        big = np.finfo(np.float32).max
+        self.observation_space = spaces.Box(np.array([-1.0, -big], np.float32), np.array([1.0, big], np.float32))
+
+    def reset(self, *, seed=None, options=None):
+        obs, info = super().reset(seed=seed)
+        return np.array([obs[0], 3.0 * obs[0]], dtype=np.float32), info
+
+    def step(self, action):
+        obs, *rest = super().step(action)
+        return (np.array([obs[0], 3.0 * obs[0]], dtype=np.float32), *rest)
+
+
+def test_huge_finite_bounds_are_not_scaled(capsys):
+    import torch as th
+
+    model = TOCLA("MlpPolicy", Bounded(), seed=0, verbose=1, policy_kwargs=SMALL_NET)
+    assert "observation dimensions [1] are not scaled" in capsys.readouterr().out
+    assert model.policy.unscaled_dimensions == [1]
+    # the first dimension is scaled by its bounds, the second one passes as it is
+    features = model.policy.scale_observation(th.tensor([[0.5, 7.0]])).numpy()
+    np.testing.assert_allclose(features, [[0.5, 7.0]])
+    # so the second dimension reaches the networks: V differs where only it differs
+    values = model.policy.predict_values(th.tensor([[0.0, 1.0], [0.0, 2.0]]))
+    assert not th.isclose(values[0], values[1])
+    TOCLA("MlpPolicy", "MountainCarContinuous-v0", verbose=1)
+    assert "not scaled" not in capsys.readouterr().out
+
+
+def test_observation_scaling_rule():
+    big = np.finfo(np.float32).max
+    low = np.array([-1.0, -np.inf, -big, 0.0, -1e6, -2e6, 3.0])
+    high = np.array([1.0, np.inf, big, 255.0, 1e6, 2e6, 3.0])
+    scale, offset, scaled = observation_scaling(low, high)
+    assert scaled.tolist() == [True, False, False, True, True, False, False]
+    np.testing.assert_allclose(low[scaled] * scale[scaled] + offset[scaled], -1.0)
+    np.testing.assert_allclose(high[scaled] * scale[scaled] + offset[scaled], 1.0)
+    assert np.all(scale[~scaled] == 1.0) and np.all(offset[~scaled] == 0.0)
+
+
+@pytest.mark.parametrize("algo,learns_from", [(AC, "sampled"), (FAC, "sampled"), (CACLA, "executed"), (TOCLA, "executed")])
+def test_actor_learns_from_the_right_action(algo, learns_from, monkeypatch):
+    # a narrow action box and sigma 1: most sampled actions fall outside it and are clipped
+    model = algo("MlpPolicy", Narrow(), seed=0, policy_kwargs=SMALL_NET)
+    learned, executed = [], []
+    rule = model._actor_rule
+
+    def recording_rule(obs, actions, advantages, stds):
+        learned.append(actions.copy())
+        return rule(obs, actions, advantages, stds)
+
+    class RecordExecuted(BaseCallback):
+        def _on_step(self) -> bool:
+            executed.append(self.locals["actions"].copy())
+            return True
+
+    monkeypatch.setattr(model, "_actor_rule", recording_rule)
+    model.learn(200, callback=RecordExecuted())
+    learned_actions = np.concatenate(learned).ravel()
+    executed_actions = np.concatenate(executed).ravel()
+    assert np.all(np.abs(executed_actions) <= 0.1)
+    if learns_from == "executed":
+        assert np.all(np.abs(learned_actions) <= 0.1)
+    else:
+        # the score of the sampled action: outside the box, and clipped it is what the env got
+        assert np.mean(np.abs(learned_actions) > 0.1) > 0.5
+    # (the first len(learned) executed actions are those of the states learned from, in order)
+    np.testing.assert_array_equal(np.clip(learned_actions, -0.1, 0.1), executed_actions[: len(learned_actions)])
+
+
+@pytest.mark.parametrize(
+    "optimizer_kwargs,foreach,fused", [(dict(foreach=True), True, None), (dict(fused=False), None, False), ({}, None, True)]
+)
+def test_optimizer_kwargs_given_are_not_overridden(optimizer_kwargs, foreach, fused):
+    # fused=True is the default only where the user left both fused and foreach unset
+    model = TOCLA("MlpPolicy", MoveToTarget(), seed=0, policy_kwargs=dict(SMALL_NET, optimizer_kwargs=optimizer_kwargs))
+    group = model.policy.actor_optimizer.param_groups[0]
+    assert group["foreach"] == foreach and group["fused"] == fused and group["eps"] == 0.01
+    model.learn(30)
+
+
+class Narrow(MoveToTarget):
+    """MoveToTarget with actions in [-0.1, 0.1]."""
+
+    def __init__(self):
+        super().__init__()
+        self.action_space = spaces.Box(-0.1, 0.1, shape=(1,), dtype=np.float32)
 
 
 def flushing():

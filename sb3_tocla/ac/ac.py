@@ -24,7 +24,8 @@ class AC(OnlineActorCritic):
     and by default at a time-limit truncation too; bootstrapped there with ``bootstrap_time_limits=True``):
 
     - critic: one step on 0.5 delta_t^2, the target held fixed;
-    - actor: one step on -delta_t log N(A_t; mu(S_t), sigma^2), delta_t held fixed.
+    - actor: one step on -delta_t log N(A_t; mu(S_t), sigma^2), delta_t held fixed, with A_t the
+      sampled action mu(S_t) + N(0, sigma^2) (the env receives it clipped to the action box).
 
     :param policy: the policy model to use (``"MlpPolicy"`` or a policy class)
     :param env: the environment to learn from (if registered in Gym, can be str)
@@ -35,7 +36,8 @@ class AC(OnlineActorCritic):
     :param exploration_std: initial standard deviation sigma of the Gaussian exploration noise
     :param exploration_decay: per finished episode, sigma <- max(exploration_std_min, sigma * decay)
     :param exploration_std_min: the floor of sigma
-    :param normalize_observations: scale each observation dimension with finite bounds to [-1, 1]
+    :param normalize_observations: scale each observation dimension with real bounds (finite and within
+        +-1e6; larger ones stand for "unbounded") to [-1, 1]
     :param bootstrap_time_limits: at a time-limit truncation, treat the end as terminal, V = 0 (False,
         the default: as the paper's authors' code did, and what learns best on MountainCarContinuous-v0,
         docs/reproduction.md), or bootstrap the critic's target from V(S_T) (True: SB3's convention,
@@ -50,6 +52,8 @@ class AC(OnlineActorCritic):
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy}
+    # the score of the sampled action A_t, not of the clipped one the env received
+    _actor_learns_from: ClassVar[str] = "sampled"
 
     def __init__(
         self,

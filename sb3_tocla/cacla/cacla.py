@@ -169,7 +169,8 @@ class CACLA(CaclaActor, OnlineActorCritic):
     :param exploration_std: initial standard deviation sigma of the Gaussian exploration noise
     :param exploration_decay: per finished episode, sigma <- max(exploration_std_min, sigma * decay)
     :param exploration_std_min: the floor of sigma
-    :param normalize_observations: scale each observation dimension with finite bounds to [-1, 1]
+    :param normalize_observations: scale each observation dimension with real bounds (finite and within
+        +-1e6; larger ones stand for "unbounded") to [-1, 1]
     :param bootstrap_time_limits: at a time-limit truncation, treat the end as terminal, V = 0 (False,
         the default: as the paper's authors' code did, and what learns best on MountainCarContinuous-v0,
         docs/reproduction.md), or bootstrap the critic's target from V(S_T) (True: SB3's convention,

@@ -28,7 +28,7 @@ from stable_baselines3.common.utils import FloatSchedule, safe_mean
 
 from sb3_tocla.common.checks import check_learning_rate, check_range, check_spaces
 from sb3_tocla.common.learners import DivergenceError, Learner, make_learner
-from sb3_tocla.common.policies import OnlineActorCriticPolicy
+from sb3_tocla.common.policies import MAX_SCALED_BOUND, OnlineActorCriticPolicy
 
 __all__ = ["DivergenceError", "OnlineActorCritic", "ReturnEstimator"]
 
@@ -81,8 +81,9 @@ class OnlineActorCritic(BaseAlgorithm):
     :param exploration_decay: after every finished episode of an env, that env's sigma becomes
         ``max(exploration_std_min, sigma * exploration_decay)``; in (0, 1]
     :param exploration_std_min: the floor of sigma
-    :param normalize_observations: scale each observation dimension with finite bounds to [-1, 1]
-        (set it to False when a ``VecNormalize`` already normalises observations)
+    :param normalize_observations: scale each observation dimension with real bounds (finite and within
+        +-1e6; larger ones stand for "unbounded") to [-1, 1]; set it to False when a ``VecNormalize``
+        already normalises observations
     :param bootstrap_time_limits: at a time-limit truncation, treat the end as terminal, V = 0 (False,
         the default: as the paper's authors' code did, and what learns best on MountainCarContinuous-v0,
         docs/reproduction.md), or bootstrap the critic's target from V(S_T) (True: SB3's convention,
@@ -184,12 +185,17 @@ class OnlineActorCritic(BaseAlgorithm):
         given (see :mod:`sb3_tocla.common.actor_rules`); the loop takes them in order.
 
         :param obs: raw observations of the states S, shape (m, obs_dim)
-        :param actions: actions A taken in S, shape (m, act_dim)
+        :param actions: actions A taken in S (see ``_actor_learns_from``), shape (m, act_dim)
         :param advantages: target - V(S), computed before the critic step, shape (m,)
         :param stds: the exploration sigma under which each A was drawn, shape (m,)
         :return: one weight array of shape (m,) per actor step, none for no step
         """
         raise NotImplementedError
+
+    #: the action the actor rule learns from: ``"executed"``, clip(A, low, high) as the env received
+    #: it (the CACLA rule moves toward it), or ``"sampled"``, A = mu(S) + N(0, sigma^2) itself (the
+    #: policy gradient's score)
+    _actor_learns_from: ClassVar[str] = "executed"
 
     #: whether the critic steps toward each target when it is ready (False: it learns some other
     #: way, such as CACLA's episode-end replay, and the targets only give the advantages)
@@ -236,6 +242,11 @@ class OnlineActorCritic(BaseAlgorithm):
             **self.policy_kwargs,
         )
         self.policy = self.policy.to(self.device)
+        if self.policy.unscaled_dimensions and self.verbose >= 1:
+            print(
+                f"{type(self).__name__}: observation dimensions {self.policy.unscaled_dimensions} are not scaled: "
+                f"their bounds are infinite or beyond +-{MAX_SCALED_BOUND:g}"
+            )
         if self.exploration_stds is not None:
             self.policy.exploration_std = float(self.exploration_stds[0])
 
@@ -362,6 +373,9 @@ class OnlineActorCritic(BaseAlgorithm):
         noise = self._noise_rng.standard_normal(actions.shape, dtype=np.float32)
         noise *= self._stds_column
         actions += noise
+        # the policy-gradient score needs the sampled action: log N(clip(A); mu, sigma^2) has a
+        # score whose mean is not zero near the bounds
+        learned_actions = actions.copy() if self._actor_learns_from == "sampled" else actions
         np.minimum(np.maximum(actions, self._action_low, out=actions), self._action_high, out=actions)
 
         new_obs, rewards, dones, infos = self.env.step(actions.reshape((n_envs, *self.action_space.shape)))
@@ -392,7 +406,7 @@ class OnlineActorCritic(BaseAlgorithm):
         ready: list[list[tuple[np.ndarray, np.ndarray, float]]] = []
         for i in range(n_envs):
             env_pending = pending[i]
-            env_pending.append((obs[i : i + 1], actions[i : i + 1]))
+            env_pending.append((obs[i : i + 1], learned_actions[i : i + 1]))
             targets = self._return_estimators[i].step(
                 reward_list[i], next_value_list[i], terminated[i], done_list[i] and not terminated[i]
             )

@@ -11,12 +11,38 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
-__all__ = ["DEFAULT_ADAM_EPS", "OnlineActorCriticPolicy"]
+__all__ = ["DEFAULT_ADAM_EPS", "MAX_SCALED_BOUND", "OnlineActorCriticPolicy", "observation_scaling"]
 
 # Adam's epsilon for both networks. With batch-1 online updates most gradient entries are tiny, and
 # with eps = 1e-8 Adam turns each of them into a full-size step; 0.01 (the value the paper's authors
 # used) reproduces the paper's learning curves. See docs/policies.md for the measurement.
 DEFAULT_ADAM_EPS = 0.01
+
+
+#: bounds beyond this (in absolute value) are taken as no bound: a dimension is scaled only when
+#: both its bounds are finite, distinct and within it. Larger finite bounds are usually stand-ins
+#: for "unbounded" (float32's largest value, 3.4e38, in CartPole's velocities), and scaling by them
+#: would shrink every observation to about zero.
+MAX_SCALED_BOUND = 1e6
+
+
+def observation_scaling(low: np.ndarray, high: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """
+    The affine map x -> x * scale + offset that takes each bounded observation dimension to [-1, 1].
+
+    :param low: the observation space's lower bounds
+    :param high: its upper bounds
+    :return: ``scale`` and ``offset`` (1 and 0 on the dimensions left as they are), and which
+        dimensions are scaled: those whose bounds are finite, distinct and at most
+        :data:`MAX_SCALED_BOUND` in absolute value
+    """
+    low = np.asarray(low, dtype=np.float64)
+    high = np.asarray(high, dtype=np.float64)
+    with np.errstate(invalid="ignore"):
+        scaled = (np.abs(low) <= MAX_SCALED_BOUND) & (np.abs(high) <= MAX_SCALED_BOUND) & (high > low)
+    scale = np.where(scaled, 2.0 / np.where(scaled, high - low, 1.0), 1.0)
+    offset = np.where(scaled, -low * scale - 1.0, 0.0)
+    return scale, offset, scaled
 
 
 def _mlp(in_dim: int, hidden: list[int], out_dim: int, activation_fn: type[nn.Module]) -> nn.Sequential:
@@ -42,10 +68,12 @@ class OnlineActorCriticPolicy(BasePolicy):
     :param critic_lr_schedule: learning-rate schedule of the critic
     :param net_arch: hidden layer widths, ``dict(pi=[...], vf=[...])``, or one list for both
     :param activation_fn: activation function between hidden layers
-    :param normalize_observations: scale each observation dimension with finite bounds to [-1, 1]
+    :param normalize_observations: scale each observation dimension with real bounds to [-1, 1]
+        (finite, distinct, within +-``MAX_SCALED_BOUND``; see :func:`observation_scaling`)
     :param optimizer_class: optimiser class, one instance per network
     :param optimizer_kwargs: keyword arguments of the optimiser, without the learning rate; for Adam
-        and AdamW they update the defaults ``eps=0.01, fused=True``
+        and AdamW they update the defaults ``eps=0.01`` and ``fused=True`` (the latter only when
+        neither ``fused`` nor ``foreach`` is given)
     :param exploration_std: standard deviation used by ``predict(deterministic=False)``
     :param fast_updates: train with the compiled kernels of :mod:`sb3_tocla.common.fast_mlp` (the
         :class:`~sb3_tocla.common.learners.CompiledLearner`) when the
@@ -71,7 +99,10 @@ class OnlineActorCriticPolicy(BasePolicy):
             raise ValueError(f"observation_space must be a one-dimensional Box, got {observation_space}")
         if optimizer_class in (th.optim.Adam, th.optim.AdamW):
             # the fused kernel: the same update as the default one, in one pass over the parameters
-            optimizer_kwargs = {"eps": DEFAULT_ADAM_EPS, "fused": True, **(optimizer_kwargs or {})}
+            optimizer_kwargs = dict(optimizer_kwargs or {})
+            optimizer_kwargs.setdefault("eps", DEFAULT_ADAM_EPS)
+            if "fused" not in optimizer_kwargs and "foreach" not in optimizer_kwargs:
+                optimizer_kwargs["fused"] = True  # torch refuses fused together with foreach
         super().__init__(
             observation_space,
             action_space,
@@ -100,12 +131,11 @@ class OnlineActorCriticPolicy(BasePolicy):
                 nn.init.xavier_uniform_(module.weight)
                 nn.init.zeros_(module.bias)
 
-        # Observation scaling x -> 2 (x - low) / (high - low) - 1 on the dimensions with finite bounds.
-        low = observation_space.low.astype(np.float64)
-        high = observation_space.high.astype(np.float64)
-        finite = np.isfinite(low) & np.isfinite(high) & (high > low) & normalize_observations
-        scale = np.where(finite, 2.0 / np.where(finite, high - low, 1.0), 1.0)
-        offset = np.where(finite, -low * scale - 1.0, 0.0)
+        scale, offset, scaled = observation_scaling(observation_space.low, observation_space.high)
+        if not normalize_observations:
+            scale, offset, scaled = np.ones_like(scale), np.zeros_like(offset), np.zeros_like(scaled)
+        #: the indices of the observation dimensions passed unscaled although normalize_observations is on
+        self.unscaled_dimensions = np.flatnonzero(~scaled).tolist() if normalize_observations else []
         self.register_buffer("obs_scale", th.as_tensor(scale, dtype=th.float32), persistent=False)
         self.register_buffer("obs_offset", th.as_tensor(offset, dtype=th.float32), persistent=False)
         self.obs_scale_np = scale.astype(np.float32)

@@ -21,7 +21,8 @@ class FAC(ForwardTDCritic, AC):
     The critic learns by Forward TD(lambda): each state S_p is updated K steps late (or at the end of
     its episode) toward its K-bounded lambda-return U (see :mod:`sb3_tocla.common.lambda_return`).
     At that moment the actor takes one step on -(U - V(S_p)) log N(A_p; mu(S_p), sigma^2), with the
-    advantage computed before the critic step and the action A_p stored when it was taken.
+    advantage computed before the critic step and the action A_p stored when it was taken (the sampled
+    one, mu(S_p) + N(0, sigma^2), before it was clipped for the env).
 
     :param policy: the policy model to use (``"MlpPolicy"`` or a policy class)
     :param env: the environment to learn from (if registered in Gym, can be str)
@@ -37,7 +38,8 @@ class FAC(ForwardTDCritic, AC):
     :param exploration_std: initial standard deviation sigma of the Gaussian exploration noise
     :param exploration_decay: per finished episode, sigma <- max(exploration_std_min, sigma * decay)
     :param exploration_std_min: the floor of sigma
-    :param normalize_observations: scale each observation dimension with finite bounds to [-1, 1]
+    :param normalize_observations: scale each observation dimension with real bounds (finite and within
+        +-1e6; larger ones stand for "unbounded") to [-1, 1]
     :param bootstrap_time_limits: at a time-limit truncation, treat the end as terminal, V = 0 (False,
         the default: as the paper's authors' code did, and what learns best on MountainCarContinuous-v0,
         docs/reproduction.md), or bootstrap the critic's target from V(S_T) (True: SB3's convention,
