@@ -55,16 +55,6 @@ class Learner:
         update_learning_rate(self.policy.actor_optimizer, actor)
         update_learning_rate(self.policy.critic_optimizer, critic)
 
-    def weights_changed(self) -> None:
-        """Say that the weights were changed by something else than this learner (forget reusable passes)."""
-
-
-class AutogradLearner(Learner):
-    """Autograd and the policy's optimisers: any network, any optimiser, any device."""
-
-    def _features(self, obs: np.ndarray) -> th.Tensor:
-        return self.policy.scale_observation(th.as_tensor(obs, device=self.policy.device))
-
     def means(self, obs: np.ndarray) -> tuple[np.ndarray, bool]:
         """
         mu(S), with no gradient.
@@ -72,9 +62,7 @@ class AutogradLearner(Learner):
         :param obs: raw observations, shape (n, obs_dim)
         :return: float32 means, shape (n, act_dim), and whether they are all finite
         """
-        with th.no_grad():
-            mean = self.policy.actor_mean(self._features(obs)).cpu().numpy()
-        return mean, bool(np.isfinite(mean).all())
+        raise NotImplementedError
 
     def values(self, obs: np.ndarray) -> tuple[np.ndarray, bool]:
         """
@@ -83,9 +71,7 @@ class AutogradLearner(Learner):
         :param obs: raw observations, shape (n, obs_dim)
         :return: float64 values, shape (n,), and whether they are all finite
         """
-        with th.no_grad():
-            values = self.policy.value(self._features(obs)).cpu().numpy().astype(np.float64)
-        return values, bool(np.isfinite(values).all())
+        raise NotImplementedError
 
     def critic_step(self, obs: np.ndarray, targets: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
         """
@@ -96,15 +82,7 @@ class AutogradLearner(Learner):
         :param rows: where these states are in the batch of the last :meth:`values` call, if they are
         :return: V(S) before the step, float64, shape (m,)
         """
-        policy = self.policy
-        values_t = policy.value(self._features(obs))
-        values = values_t.detach().cpu().numpy().astype(np.float64)
-        critic_loss = 0.5 * (th.as_tensor(targets, device=policy.device, dtype=th.float32) - values_t).square().mean()
-        if th.isfinite(critic_loss):
-            policy.critic_optimizer.zero_grad(set_to_none=True)
-            critic_loss.backward()
-            policy.critic_optimizer.step()
-        return values
+        raise NotImplementedError
 
     def actor_step(
         self, obs: np.ndarray, actions: np.ndarray, weights: np.ndarray, denominator: int, rows: np.ndarray | None = None
@@ -119,6 +97,42 @@ class AutogradLearner(Learner):
         :param rows: where these states are in the batch of the last :meth:`means` call, if they are
         :return: the loss before the step
         """
+        raise NotImplementedError
+
+    def weights_changed(self) -> None:
+        """Say that the weights were changed by something else than this learner (forget reusable passes)."""
+
+
+class AutogradLearner(Learner):
+    """Autograd and the policy's optimisers: any network, any optimiser, any device."""
+
+    def _features(self, obs: np.ndarray) -> th.Tensor:
+        return self.policy.scale_observation(th.as_tensor(obs, device=self.policy.device))
+
+    def means(self, obs: np.ndarray) -> tuple[np.ndarray, bool]:
+        with th.no_grad():
+            mean = self.policy.actor_mean(self._features(obs)).cpu().numpy()
+        return mean, bool(np.isfinite(mean).all())
+
+    def values(self, obs: np.ndarray) -> tuple[np.ndarray, bool]:
+        with th.no_grad():
+            values = self.policy.value(self._features(obs)).cpu().numpy().astype(np.float64)
+        return values, bool(np.isfinite(values).all())
+
+    def critic_step(self, obs: np.ndarray, targets: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+        policy = self.policy
+        values_t = policy.value(self._features(obs))
+        values = values_t.detach().cpu().numpy().astype(np.float64)
+        critic_loss = 0.5 * (th.as_tensor(targets, device=policy.device, dtype=th.float32) - values_t).square().mean()
+        if th.isfinite(critic_loss):
+            policy.critic_optimizer.zero_grad(set_to_none=True)
+            critic_loss.backward()
+            policy.critic_optimizer.step()
+        return values
+
+    def actor_step(
+        self, obs: np.ndarray, actions: np.ndarray, weights: np.ndarray, denominator: int, rows: np.ndarray | None = None
+    ) -> float:
         policy = self.policy
         weights_t = th.as_tensor(weights, device=policy.device, dtype=th.float32)
         mean = policy.actor_mean(self._features(obs))
