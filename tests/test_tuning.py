@@ -13,9 +13,11 @@ from stable_baselines3 import PPO
 
 import gega
 from sb3_tocla import TOCLA
+from sb3_tocla.experiments.learn import learning_run
 from sb3_tocla.tuning import SB3Fitness, area_lower_bound, area_to_best, paper_genes
 from sb3_tocla.tuning import sb3_fitness as sb3_fitness_module
 from sb3_tocla.tuning.cli import main
+from sb3_tocla.tuning.episodes import NO_TIME_LIMIT_STEPS, episode_budget
 
 ENV_ID = "TuningMoveToTarget-v0"
 TINY_NET = dict(net_arch=[16, 16])
@@ -127,6 +129,42 @@ def test_run_restores_torch_threads():
     th.set_num_threads(2)
     SB3Fitness("AC", ENV_ID, dict(policy_kwargs=TINY_NET), episodes=1).run({}, seed=0)
     assert th.get_num_threads() == 2
+
+
+def test_episode_budget_is_the_episodes_times_the_time_limit():
+    with gym.make(ENV_ID, max_episode_steps=7) as env:
+        assert episode_budget(env, 3) == 21
+    with gym.make(ENV_ID) as env:  # the env truncates its episodes itself: no time limit for SB3 to know of
+        assert episode_budget(env, 3) == NO_TIME_LIMIT_STEPS
+
+
+class RecordingSchedule:
+    """A constant learning rate that records the remaining progress SB3 calls it with."""
+
+    def __init__(self) -> None:
+        self.progress: list[float] = []
+
+    def __call__(self, progress_remaining: float) -> float:
+        self.progress.append(progress_remaining)
+        return 1e-3
+
+
+def test_a_schedule_sees_the_same_progress_in_tuning_and_in_learn():
+    """A genome's runs and the experiments' learning runs are one routine, with one total_timesteps."""
+    env_kwargs = dict(max_episode_steps=7)  # a time limit: 3 episodes take at most 21 steps
+    in_tuning, in_learn = RecordingSchedule(), RecordingSchedule()
+    fitness = SB3Fitness(
+        "TOCLA", ENV_ID, dict(policy_kwargs=TINY_NET, actor_learning_rate=in_tuning), episodes=3, env_kwargs=env_kwargs
+    )
+    genome = dict(critic_learning_rate=1e-3, td_lambda=0.5)
+    tuned = fitness.run(genome, seed=3)
+    kwargs = dict(policy_kwargs=TINY_NET, actor_learning_rate=in_learn, **genome)
+    learned = learning_run("TOCLA", kwargs, 3, 3, ENV_ID, env_kwargs)
+    assert learned["returns"] == tuned["returns"] and learned["lengths"] == [7, 7, 7]
+    assert in_learn.progress == in_tuning.progress
+    # the progress over the 21 steps: from 1 at the first step to 1/21 at the last
+    assert in_tuning.progress[0] == 1.0 and min(in_tuning.progress) == pytest.approx(1 / 21)
+    assert {round(p * 21, 9) for p in in_tuning.progress} <= set(range(1, 22))
 
 
 def test_spawned_workers_reproduce_the_fitness():

@@ -22,9 +22,9 @@ from pathlib import Path
 from typing import Any
 
 from sb3_tocla.experiments.layout import ExperimentMismatchError, check_experiment, write_json_atomic
-from sb3_tocla.experiments.paper import ALGORITHMS
 from sb3_tocla.experiments.presets import PRESETS, VARIANTS, get_preset, variant_kwargs
 from sb3_tocla.experiments.summary import AVERAGES
+from sb3_tocla.registry import ALGORITHMS
 from sb3_tocla.tuning.cli import json_object
 
 __all__ = ["build_parser", "main"]

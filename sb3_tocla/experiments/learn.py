@@ -14,9 +14,10 @@ from typing import Any
 
 import numpy as np
 
+from sb3_tocla import registry
 from sb3_tocla.experiments.layout import learn_run_path, optimise_run_dir, write_json_atomic
-from sb3_tocla.experiments.paper import TABLE_III
 from sb3_tocla.experiments.summary import select_hyperparameters
+from sb3_tocla.tuning.episodes import train_for_episodes
 
 __all__ = ["VALUE_SOURCES", "hyperparameters", "learning_run", "read_learning_run", "run_learning"]
 
@@ -40,7 +41,7 @@ def hyperparameters(output: Path, algo: str, values: str, average: str, optimisa
     :return: constructor arguments, gene name -> value
     """
     if values == "paper":
-        return {name: mean for name, (mean, _) in TABLE_III[algo].items()}
+        return registry.ALGORITHMS[algo].paper_values()
     if values != "optimised":
         raise ValueError(f"values must be one of {VALUE_SOURCES}, got {values!r}")
     import gega
@@ -65,9 +66,11 @@ def learning_run(
     algo: str, kwargs: dict[str, Any], seed: int, episodes: int, env_id: str, env_kwargs: dict[str, Any]
 ) -> dict[str, list[float]]:
     """
-    One learning run: a fresh env and model, trained for ``episodes`` episodes.
+    One learning run: a fresh env and model, trained for ``episodes`` episodes by
+    :func:`~sb3_tocla.tuning.episodes.train_for_episodes`, the routine that scores a genome in the
+    tuning too (so a learning-rate schedule runs the same in both).
 
-    :param algo: ``"AC"``, ``"CACLA"``, ``"FAC"`` or ``"TOCLA"``
+    :param algo: one of :data:`sb3_tocla.registry.ALGORITHMS`
     :param kwargs: constructor arguments (hyper-parameters and variant)
     :param seed: the seed of the model and the env
     :param episodes: the episodes to learn for
@@ -75,29 +78,8 @@ def learning_run(
     :param env_kwargs: keyword arguments of ``gymnasium.make``
     :return: per episode, in order: ``returns``, ``lengths`` and ``wall_times`` (seconds since learning started)
     """
-    import gymnasium as gym
-    import torch as th
-    from stable_baselines3.common.callbacks import StopTrainingOnMaxEpisodes
-    from stable_baselines3.common.monitor import Monitor
-
-    import sb3_tocla
-
-    threads = th.get_num_threads()
-    th.set_num_threads(1)  # parallel runs share the cores
-    env = Monitor(gym.make(env_id, **env_kwargs))
-    try:
-        model = getattr(sb3_tocla, algo)("MlpPolicy", env, seed=seed, device="cpu", **kwargs)
-        start = time.time() - env.t_start  # Monitor's episode times count from its creation
-        model.learn(10**12, callback=StopTrainingOnMaxEpisodes(episodes))
-        returns = [float(r) for r in env.get_episode_rewards()]
-        lengths = [int(n) for n in env.get_episode_lengths()]
-        wall_times = [round(t - start, 3) for t in env.get_episode_times()]
-    finally:
-        env.close()
-        th.set_num_threads(threads)
-    if len(returns) != episodes:
-        raise RuntimeError(f"the learning run completed {len(returns)} episodes, not the {episodes} asked for")
-    return dict(returns=returns, lengths=lengths, wall_times=wall_times)
+    run = train_for_episodes(registry.ALGORITHMS[algo].algorithm_class, env_id, kwargs, seed, episodes, env_kwargs)
+    return dict(returns=run.returns, lengths=run.lengths, wall_times=[round(t, 3) for t in run.wall_times])
 
 
 def _write_run(path: Path, run: dict[str, list[float]]) -> None:

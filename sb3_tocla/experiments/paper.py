@@ -2,31 +2,17 @@
 
 from __future__ import annotations
 
+from sb3_tocla import registry
+
 __all__ = ["ALGORITHMS", "TABLE_III", "TABLE_IV", "TABLE_IV_GENERATIONS", "TABLE_V", "TABLE_V_EPISODES"]
 
 #: the paper's algorithms, in its tables' order
-ALGORITHMS = ("AC", "CACLA", "FAC", "TOCLA")
+ALGORITHMS = tuple(registry.ALGORITHMS)
 
 #: Table III: mean and standard deviation of each gene's best value over ten optimisation runs
+#: (a copy of the registry's :attr:`sb3_tocla.registry.AlgorithmSpec.table_iii`)
 TABLE_III: dict[str, dict[str, tuple[float, float]]] = {
-    "AC": {
-        "actor_learning_rate": (0.0005309958359, 0.0005181446729),
-        "critic_learning_rate": (0.0008687286902, 0.0003795707839),
-    },
-    "CACLA": {
-        "actor_learning_rate": (0.004333557417, 0.003041052691),
-        "critic_learning_rate": (0.0007373596187, 0.0004422380522),
-    },
-    "FAC": {
-        "actor_learning_rate": (0.001369217032, 0.0008807837024),
-        "critic_learning_rate": (0.001266006463, 0.0003773732798),
-        "td_lambda": (0.0413122279, 0.03605573309),
-    },
-    "TOCLA": {
-        "actor_learning_rate": (0.00259986294, 0.001863315567),
-        "critic_learning_rate": (0.001125209337, 0.001352974874),
-        "td_lambda": (0.5306405172, 0.2657877008),
-    },
+    name: dict(spec.table_iii) for name, spec in registry.ALGORITHMS.items()
 }
 
 #: the generations of Table IV's rows

@@ -5,6 +5,8 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+from sb3_tocla import registry
+
 __all__ = ["PRESETS", "VARIANTS", "Preset", "get_preset", "scale_text", "variant_kwargs"]
 
 
@@ -92,15 +94,10 @@ PRESETS: dict[str, Preset] = {
 }
 
 #: the algorithms' variants: the package's defaults, or the choices of the paper's authors' code
-#: (ALGORITHMS.md, "What the authors' public code did differently"), per algorithm
+#: (:attr:`sb3_tocla.registry.AlgorithmSpec.authors_variant`), per algorithm
 VARIANTS: dict[str, dict[str, dict[str, Any]]] = {
-    "package": {"AC": {}, "CACLA": {}, "FAC": {}, "TOCLA": {}},
-    "authors": {
-        "AC": {"bootstrap_time_limits": False},
-        "CACLA": {"bootstrap_time_limits": False, "actor_update": "episode_replay", "critic_update": "episode_replay"},
-        "FAC": {"bootstrap_time_limits": False},
-        "TOCLA": {"bootstrap_time_limits": False, "actor_update": "episode_replay"},
-    },
+    "package": {name: {} for name in registry.ALGORITHMS},
+    "authors": {name: dict(spec.authors_variant) for name, spec in registry.ALGORITHMS.items()},
 }
 
 
@@ -139,7 +136,7 @@ def variant_kwargs(variant: str, algo: str) -> dict[str, Any]:
     The constructor arguments of an algorithm's variant.
 
     :param variant: ``"package"`` (the package's defaults) or ``"authors"`` (the paper's authors' code)
-    :param algo: ``"AC"``, ``"CACLA"``, ``"FAC"`` or ``"TOCLA"``
+    :param algo: one of :data:`sb3_tocla.registry.ALGORITHMS`
     :return: the arguments (a new dict)
     """
     if variant not in VARIANTS:

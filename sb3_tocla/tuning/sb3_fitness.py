@@ -2,39 +2,31 @@
 
 from __future__ import annotations
 
+import functools
 import importlib
 import math
 from typing import Any
 
-import gymnasium as gym
-import torch as th
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.monitor import Monitor
 
 import gega
+from sb3_tocla import registry
+from sb3_tocla.tuning.episodes import train_for_episodes
 from sb3_tocla.tuning.fitness import area_lower_bound, area_to_best
 
-__all__ = ["ALGORITHMS", "SB3Fitness"]
+__all__ = ["ALGORITHMS", "SB3_ALGORITHMS", "SB3Fitness"]
+
+#: the algorithms of Stable-Baselines3 itself that a fitness takes by name
+SB3_ALGORITHMS = ("PPO", "A2C", "SAC", "TD3", "DDPG")
 
 #: the algorithms known by name, and the module each is imported from when a run needs it
 ALGORITHMS: dict[str, str] = {
-    "AC": "sb3_tocla",
-    "CACLA": "sb3_tocla",
-    "FAC": "sb3_tocla",
-    "TOCLA": "sb3_tocla",
-    "PPO": "stable_baselines3",
-    "A2C": "stable_baselines3",
-    "SAC": "stable_baselines3",
-    "TD3": "stable_baselines3",
-    "DDPG": "stable_baselines3",
+    **dict.fromkeys(registry.ALGORITHMS, "sb3_tocla"),
+    **dict.fromkeys(SB3_ALGORITHMS, "stable_baselines3"),
 }
 
 # set by run() itself: neither the fixed arguments nor the genome may give them
 _RESERVED = ("policy", "env", "seed", "verbose")
-
-# the bound on learn()'s steps when the env has no time limit: the episode count stops training
-_NO_TIME_LIMIT_STEPS = 10**9
 
 
 def _algorithm_name(algo: str) -> str:
@@ -42,38 +34,6 @@ def _algorithm_name(algo: str) -> str:
     if name not in ALGORITHMS:
         raise ValueError(f"algo must be an SB3 algorithm class or one of {sorted(ALGORITHMS)}, got {algo!r}")
     return name
-
-
-class _EpisodeBudget(BaseCallback):
-    """
-    Ends ``learn()`` once the run has completed ``episodes`` episodes, or earlier once the episodes
-    so far prove, by :func:`~sb3_tocla.tuning.area_lower_bound`, that the genome's fitness cannot
-    beat ``stop_at``. It reads the episodes from the Monitor, whatever the algorithm's loop.
-    """
-
-    def __init__(self, monitor: Monitor, fitness: SB3Fitness, stop_at: float | None) -> None:
-        super().__init__()
-        self.monitor = monitor
-        self.fitness = fitness
-        self.stop_at = stop_at
-        self.seen = 0
-        self.above_best: float | None = None  # a return above B, seen while pruning
-        self.stopped_early = False
-
-    def _on_step(self) -> bool:
-        returns = self.monitor.get_episode_rewards()
-        if len(returns) == self.seen:  # no episode ended at this step
-            return True
-        new, self.seen = returns[self.seen :], len(returns)
-        if self.stop_at is not None and max(new) > self.fitness.best:
-            self.above_best = float(max(new))
-            return False
-        if self.seen >= self.fitness.episodes:
-            return False
-        if self.stop_at is not None and self.fitness.lower_bound([returns]) >= self.stop_at:
-            self.stopped_early = True
-            return False
-        return True
 
 
 class SB3Fitness:
@@ -93,8 +53,8 @@ class SB3Fitness:
     ``combine`` of :meth:`as_fitness`.
 
     :param algo: an SB3 algorithm class (``sb3_tocla.TOCLA``, ``stable_baselines3.PPO``, ...) or the
-        name of one: ``"AC"``, ``"CACLA"``, ``"FAC"``, ``"TOCLA"``, ``"PPO"``, ``"A2C"``, ``"SAC"``,
-        ``"TD3"``, ``"DDPG"`` (imported when a run needs it)
+        name of one of :data:`ALGORITHMS`: ours (:data:`sb3_tocla.registry.ALGORITHMS`) or
+        :data:`SB3_ALGORITHMS` (imported when a run needs it)
     :param env_id: the gymnasium id of the environment, made anew for every run
     :param fixed_kwargs: constructor arguments shared by every genome (e.g. ``policy_kwargs``);
         ``device`` defaults to ``"cpu"``, since parallel runs of small networks are faster there
@@ -148,7 +108,8 @@ class SB3Fitness:
 
     def run(self, genome: dict[str, float], seed: int, stop_at: float | None = None) -> dict[str, Any] | gega.Pruned:
         """
-        One learning run: a fresh env and model, trained for exactly ``episodes`` episodes, or fewer
+        One learning run (:func:`~sb3_tocla.tuning.episodes.train_for_episodes`, as the experiments'
+        learning runs): a fresh env and model, trained for exactly ``episodes`` episodes, or fewer
         when ``stop_at`` is given and the episodes so far prove the genome's fitness is >= ``stop_at``.
 
         :param genome: constructor arguments of the algorithm, gene name -> value
@@ -163,32 +124,28 @@ class SB3Fitness:
         clashes = sorted(set(genome) & (set(self.fixed_kwargs) | set(_RESERVED)))
         if clashes:
             raise ValueError(f"the genome sets {clashes}, which fixed_kwargs or SB3Fitness.run already set")
-        kwargs = {"device": "cpu", **self.fixed_kwargs, **genome}
-        threads = th.get_num_threads()
-        # parallel runs share the cores: one torch thread each, not one pool per run fighting the others
-        th.set_num_threads(1)
-        env = Monitor(gym.make(self.env_id, **self.env_kwargs))
-        try:
-            model = self.algorithm_class("MlpPolicy", env, seed=seed, verbose=0, **kwargs)
-            limit = env.spec.max_episode_steps if env.spec is not None else None
-            # the episode count stops training; total_timesteps only bounds it (and scales schedules)
-            total = self.episodes * limit if limit else _NO_TIME_LIMIT_STEPS
-            budget = _EpisodeBudget(env, self, stop_at)
-            model.learn(total_timesteps=total, callback=budget)
-            returns = [float(r) for r in env.get_episode_rewards()]
-        finally:
-            env.close()
-            th.set_num_threads(threads)
-        if budget.above_best is not None:
+        stop_early = None if stop_at is None else functools.partial(self._settled, stop_at)
+        run = train_for_episodes(
+            self.algorithm_class,
+            self.env_id,
+            {"verbose": 0, **self.fixed_kwargs, **genome},
+            seed,
+            self.episodes,
+            self.env_kwargs,
+            stop_early,
+        )
+        above_best = next((r for r in run.returns if r > self.best), None)
+        if stop_at is not None and above_best is not None:
             raise gega.PruningError(
-                f"an episode returned {budget.above_best!r} > best={self.best!r}: best is not an upper bound of the returns"
+                f"an episode returned {above_best!r} > best={self.best!r}: best is not an upper bound of the returns"
             )
-        result = dict(returns=returns, steps=int(model.num_timesteps))
-        if budget.stopped_early:
-            return gega.Pruned(result)
-        if len(returns) != self.episodes:
-            raise RuntimeError(f"the learning run completed {len(returns)} episodes, not the {self.episodes} asked for")
-        return result
+        result = dict(returns=run.returns, steps=run.steps)
+        return gega.Pruned(result) if run.stopped_early else result
+
+    def _settled(self, stop_at: float, returns: list[float]) -> bool:
+        # whether a run's episodes so far settle its outcome: a bound >= stop_at, or a return above B
+        # (which voids the bound, and run() raises)
+        return max(returns) > self.best or self.lower_bound([returns]) >= stop_at
 
     def lower_bound(self, returns: list[list[float]]) -> float:
         """

@@ -19,16 +19,13 @@ from functools import partial
 from pathlib import Path
 from typing import Any
 
-from sb3_tocla.ac import AC
-from sb3_tocla.cacla import CACLA
-from sb3_tocla.fac import FAC
-from sb3_tocla.tocla import TOCLA
+from sb3_tocla import registry
 from sb3_tocla.tuning.search_spaces import paper_genes
 
 __all__ = ["ALGORITHMS", "SCRIPTS", "hyperparams_file", "main", "register", "sample_params"]
 
-#: our algorithms, by the name the Zoo's ``--algo`` takes
-ALGORITHMS = {"ac": AC, "cacla": CACLA, "fac": FAC, "tocla": TOCLA}
+#: our algorithms (:data:`sb3_tocla.registry.ALGORITHMS`), by the name the Zoo's ``--algo`` takes
+ALGORITHMS = {spec.zoo_name: spec.algorithm_class for spec in registry.ALGORITHMS.values()}
 
 #: the Zoo's scripts that ``main`` runs
 SCRIPTS = ("train", "enjoy", "plot_train", "plot_from_file", "all_plots")
@@ -40,7 +37,7 @@ def hyperparams_file(algo: str) -> Path:
     """
     The hyper-parameter file shipped for one of our algorithms, in the Zoo's format.
 
-    :param algo: ``"ac"``, ``"cacla"``, ``"fac"`` or ``"tocla"``
+    :param algo: the Zoo name of one of our algorithms (a key of :data:`ALGORITHMS`)
     :return: the path of its YAML file
     """
     if algo not in ALGORITHMS:
@@ -54,7 +51,7 @@ def sample_params(algo: str, trial: Any, n_actions: int, n_envs: int, additional
     log-uniform in the paper's [1e-6, 1e-1], and for FAC and TOCLA lambda, uniform in [0, 1]; the
     same search space as GEGA's (:func:`sb3_tocla.tuning.search_spaces.paper_genes`).
 
-    :param algo: ``"ac"``, ``"cacla"``, ``"fac"`` or ``"tocla"``
+    :param algo: the Zoo name of one of our algorithms (a key of :data:`ALGORITHMS`)
     :param trial: the Optuna trial
     :param n_actions: the action dimension (unused: the Zoo passes it to every sampler)
     :param n_envs: the number of environments (unused)
@@ -74,8 +71,8 @@ def _identity(params: dict[str, Any]) -> dict[str, Any]:
 
 def register() -> None:
     """
-    Add AC, CACLA, FAC and TOCLA to the Zoo's algorithms (``rl_zoo3.ALGOS``) and its Optuna samplers,
-    so that the Zoo's scripts accept ``--algo ac|cacla|fac|tocla``. Calling it again changes nothing.
+    Add our algorithms (:data:`ALGORITHMS`) to the Zoo's algorithms (``rl_zoo3.ALGOS``) and its Optuna
+    samplers, so that the Zoo's scripts accept ``--algo ac|cacla|fac|tocla``. Calling it again changes nothing.
     """
     try:
         import rl_zoo3.hyperparams_opt as zoo_opt

@@ -37,12 +37,13 @@ from typing import Any
 
 import numpy as np
 
+from sb3_tocla.zoo import ALGORITHMS
 from sb3_tocla.zoo.curves import WINDOW, merge_episodes, return_at, solve_step, training_curve
 
 __all__ = ["ALGOS", "load_run", "main", "report", "run_all"]
 
-#: every algorithm of the comparison, ours first
-ALGOS = ("ac", "cacla", "fac", "tocla", "sac", "td3", "ppo", "a2c")
+#: every algorithm of the comparison by its Zoo name, ours (:data:`sb3_tocla.zoo.ALGORITHMS`) first
+ALGOS = (*ALGORITHMS, "sac", "td3", "ppo", "a2c")
 _SETTINGS = ("env", "steps", "eval_freq", "eval_episodes")
 
 
@@ -289,7 +290,7 @@ def _plot(path: Path, grid: np.ndarray, curves: dict[str, np.ndarray], env: str,
             warnings.simplefilter("ignore", RuntimeWarning)
             mean = np.nanmean(runs, axis=0)
             low, high = np.nanpercentile(runs, 25, axis=0), np.nanpercentile(runs, 75, axis=0)
-        style = "-" if algo in ("ac", "cacla", "fac", "tocla") else "--"
+        style = "-" if algo in ALGORITHMS else "--"
         (line,) = axis.plot(grid, mean, style, label=f"{algo.upper()} ({len(runs)} seed{'s' if len(runs) != 1 else ''})")
         axis.fill_between(grid, low, high, color=line.get_color(), alpha=0.15)
     axis.axhline(solved_return, color="grey", linewidth=0.8, linestyle=":")
