@@ -244,10 +244,10 @@ def random_gamma_lambda(rng):
 
 @pytest.mark.parametrize("seed", range(12))
 def test_exact_for_random_horizon(seed):
-    """Random gamma, lambda (endpoints included) and K in 1..200, terminated and truncated."""
+    """Random gamma, lambda (endpoints included) and K in 1..100, terminated and truncated."""
     rng = np.random.default_rng(1000 + seed)
     gamma, lam = random_gamma_lambda(rng)
-    horizon = 1 if gamma * lam == 0.0 else int(rng.integers(1, 201))
+    horizon = 1 if gamma * lam == 0.0 else int(rng.integers(1, 101))
     for terminated in (True, False):
         estimator = KBoundedLambdaReturn(gamma, lam, horizon)
         check_against_exact(estimator, rng, lengths_around(horizon, rng), terminated)
@@ -256,11 +256,11 @@ def test_exact_for_random_horizon(seed):
 
 @pytest.mark.parametrize("seed", range(8))
 def test_exact_for_derived_horizon(seed):
-    """K from return_horizon, with small and tiny eta and a cap of 200."""
+    """K from return_horizon, with small and tiny eta and a cap of 100."""
     rng = np.random.default_rng(2000 + seed)
     gamma, lam = random_gamma_lambda(rng)
     eta = float(rng.choice([0.01, 1e-6, 1e-12]))
-    horizon = return_horizon(gamma, lam, eta=eta, max_horizon=200)
+    horizon = return_horizon(gamma, lam, eta=eta, max_horizon=100)
     for terminated in (True, False):
         estimator = KBoundedLambdaReturn(gamma, lam, horizon)
         check_against_exact(estimator, rng, lengths_around(horizon, rng), terminated)

@@ -1,0 +1,68 @@
+"""steps_per_second.py on two source trees, side by side: the speed of a change against its baseline.
+
+Each round runs ``benchmarks/steps_per_second.py --rounds 1`` once with the ``--before`` tree first on
+``PYTHONPATH`` and once with the ``--after`` tree, alternating which goes first, so that both see the
+same machine load. It prints, per model, the median steps/s of each tree and the median of the
+per-round ratios after / before. Make the baseline tree with ``git worktree add /tmp/base <commit>``.
+
+    python benchmarks/checkouts.py --before /tmp/base --after . --rounds 7 --steps 3000 --autograd
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+SCRIPT = Path(__file__).resolve().parent / "steps_per_second.py"
+
+
+def run_once(tree: Path, steps: int, autograd: bool) -> dict[str, float]:
+    with tempfile.TemporaryDirectory() as folder:
+        output = Path(folder) / "rates.json"
+        command = [sys.executable, str(SCRIPT), "--steps", str(steps), "--rounds", "1", "--output", str(output)]
+        if autograd:
+            command.append("--autograd")
+        env = dict(os.environ, PYTHONPATH=str(tree.resolve()), OMP_NUM_THREADS="1")
+        # run from the tree, so that its own package is imported and not the installed one
+        subprocess.run(command, cwd=tree, env=env, check=True, stdout=subprocess.DEVNULL)
+        results = json.loads(output.read_text())["results"]
+    return {row["algorithm"]: row["steps_per_second"] for row in results}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--before", type=Path, required=True, help="the baseline source tree")
+    parser.add_argument("--after", type=Path, required=True, help="the changed source tree")
+    parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--steps", type=int, default=2000, help="steps per timed learn() call")
+    parser.add_argument("--autograd", action="store_true", help="also time fast_updates=False")
+    parser.add_argument("--output", type=Path, default=None, help="JSON file for the figures")
+    args = parser.parse_args()
+
+    rates: dict[str, dict[str, list[float]]] = {"before": {}, "after": {}}
+    for r in range(args.rounds):
+        order = ("before", "after") if r % 2 == 0 else ("after", "before")
+        for label in order:
+            for name, value in run_once(getattr(args, label), args.steps, args.autograd).items():
+                rates[label].setdefault(name, []).append(value)
+        print(f"round {r + 1} of {args.rounds} done", file=sys.stderr)
+    rows = []
+    print(f"{'model':24s} {'before':>9s} {'after':>9s} {'after/before':>13s}")
+    for name, before in rates["before"].items():
+        after = rates["after"][name]
+        ratio = float(np.median(np.array(after) / np.array(before)))
+        rows.append(dict(model=name, before=before, after=after, median_ratio=ratio))
+        print(f"{name:24s} {np.median(before):9.0f} {np.median(after):9.0f} {ratio:13.3f}")
+    if args.output:
+        args.output.write_text(json.dumps(dict(steps=args.steps, rounds=args.rounds, results=rows), indent=1))
+
+
+if __name__ == "__main__":
+    main()
