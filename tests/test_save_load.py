@@ -4,7 +4,10 @@ import numpy as np
 import pytest
 import torch as th
 from conftest import ALGOS, SMALL_NET, MoveToTarget
+from stable_baselines3 import A2C
 from stable_baselines3.common.env_util import make_vec_env
+
+from sb3_tocla import AC, CACLA, FAC, TOCLA
 
 
 def params(model):
@@ -95,3 +98,40 @@ def test_optimizer_kwargs_update_the_defaults():
     assert plain.policy.actor_optimizer.defaults["eps"] == 1e-8
     sgd = ALGOS[3]("MlpPolicy", MoveToTarget(), policy_kwargs=dict(optimizer_class=th.optim.SGD))
     assert isinstance(sgd.policy.actor_optimizer, th.optim.SGD)
+
+
+@pytest.mark.parametrize("saver, loader", [(TOCLA, CACLA), (CACLA, TOCLA), (FAC, AC), (AC, FAC), (TOCLA, FAC), (FAC, TOCLA)])
+def test_another_algorithms_file_is_refused(saver, loader, tmp_path):
+    saver("MlpPolicy", MoveToTarget(), policy_kwargs=SMALL_NET).save(tmp_path / "model.zip")
+    with pytest.raises(
+        ValueError, match=rf"saved by {saver.__name__}, not by {loader.__name__}: load it with {saver.__name__}.load"
+    ):
+        loader.load(tmp_path / "model.zip")
+    assert type(saver.load(tmp_path / "model")) is saver  # ".zip" may be left out, as in SB3
+
+
+def test_an_sb3_file_is_refused(tmp_path):
+    A2C("MlpPolicy", "Pendulum-v1", n_steps=4).save(tmp_path / "a2c.zip")
+    with pytest.raises(ValueError, match=r"saved by an algorithm of another library .*stable_baselines3.* not by TOCLA"):
+        TOCLA.load(tmp_path / "a2c.zip")
+
+
+def test_a_file_without_the_algorithm_name_is_recognised(tmp_path):
+    # files saved before the name was stored: the algorithm follows from its parameters
+    for algo in ALGOS:
+        model = algo("MlpPolicy", MoveToTarget(), policy_kwargs=SMALL_NET)
+        del model._algorithm_name
+        model.save(tmp_path / f"{algo.__name__}.zip")
+        others = [other for other in ALGOS if other is not algo]
+        with pytest.raises(ValueError, match=f"saved by {algo.__name__}, not by {others[0].__name__}"):
+            others[0].load(tmp_path / f"{algo.__name__}.zip")
+        assert type(algo.load(tmp_path / f"{algo.__name__}.zip")) is algo
+
+
+def test_a_file_object_loads(tmp_path):
+    import io
+
+    buffer = io.BytesIO()
+    TOCLA("MlpPolicy", MoveToTarget(), policy_kwargs=SMALL_NET).save(buffer)
+    buffer.seek(0)
+    assert isinstance(TOCLA.load(buffer), TOCLA)

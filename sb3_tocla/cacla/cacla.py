@@ -17,6 +17,7 @@ from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
 from sb3_tocla.cacla.policies import MlpPolicy
 from sb3_tocla.common.actor_rules import cacla_weights, variance_scaled_repeats
+from sb3_tocla.common.checks import check_bool, check_integer, check_positive
 from sb3_tocla.common.lambda_return import OneStepReturn
 from sb3_tocla.common.learners import Learner
 from sb3_tocla.common.online import OnlineActorCritic
@@ -57,15 +58,11 @@ class CaclaActor:
             raise ValueError(f"actor_update must be one of {ACTOR_UPDATES}, got {actor_update!r}")
         if actor_update == "episode_replay" and variance_scaled:
             raise ValueError("variance_scaled applies to actor_update='online' only")
-        for name, value in (
-            ("replay_buffer_size", replay_buffer_size),
-            ("replay_gradient_steps", replay_gradient_steps),
-            ("replay_batch_size", replay_batch_size),
-        ):
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
-        if not isinstance(replay_max_grad_norm, (int, float)) or not replay_max_grad_norm > 0:
-            raise ValueError(f"replay_max_grad_norm must be a positive number, got {replay_max_grad_norm!r}")
+        check_bool("variance_scaled", variance_scaled)
+        check_integer("replay_buffer_size", replay_buffer_size, 1)
+        check_integer("replay_gradient_steps", replay_gradient_steps, 1)
+        check_integer("replay_batch_size", replay_batch_size, 1)
+        check_positive("replay_max_grad_norm", replay_max_grad_norm)
         self.variance_scaled = variance_scaled
         self.actor_update = actor_update
         self.replay_buffer_size = int(replay_buffer_size)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sb3_tocla.common.checks import check_range
+from sb3_tocla.common.checks import check_integer, check_range
 from sb3_tocla.common.lambda_return import KBoundedLambdaReturn
 from sb3_tocla.common.lambda_return import return_horizon as derive_return_horizon
 
@@ -25,11 +25,14 @@ def resolve_return_horizon(
     :return: K
     """
     check_range("td_lambda", td_lambda, 0.0, 1.0)
-    if not isinstance(max_return_horizon, (int, np.integer)) or max_return_horizon < 1:
-        raise ValueError(f"max_return_horizon must be an integer >= 1, got {max_return_horizon!r}")
+    check_integer("max_return_horizon", max_return_horizon, 1)
+    # checked even where K is given: a value that would be refused is never kept silently
+    check_range("horizon_eta", horizon_eta, 0.0, 1.0, low_open=True)
+    if horizon_eta == 1.0:  # (gamma lambda)^K <= 1 for every K: no horizon to derive
+        raise ValueError(f"horizon_eta must be a number in (0.0, 1.0), got {horizon_eta!r}")
     if return_horizon is None:
         return derive_return_horizon(gamma, td_lambda, horizon_eta, int(max_return_horizon))
-    if not isinstance(return_horizon, (int, np.integer)) or return_horizon < 1:
+    if isinstance(return_horizon, (bool, np.bool_)) or not isinstance(return_horizon, (int, np.integer)) or return_horizon < 1:
         raise ValueError(f"return_horizon must be None or an integer >= 1, got {return_horizon!r}")
     if gamma * td_lambda == 0.0 and return_horizon != 1:
         raise ValueError(f"return_horizon must be 1 (or None) when gamma * td_lambda == 0, got {return_horizon!r}")

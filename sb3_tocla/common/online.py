@@ -11,7 +11,10 @@ and the weights of its actor steps (:meth:`OnlineActorCritic._actor_rule`).
 from __future__ import annotations
 
 import contextlib
+import io
 import math
+import os
+import pathlib
 import sys
 import time
 from collections import deque
@@ -26,7 +29,15 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import FloatSchedule, safe_mean
 
-from sb3_tocla.common.checks import check_learning_rate, check_range, check_spaces
+from sb3_tocla.common.checks import (
+    check_bool,
+    check_integer,
+    check_learning_rate,
+    check_positive,
+    check_range,
+    check_saved_by,
+    check_spaces,
+)
 from sb3_tocla.common.learners import DivergenceError, Learner, make_learner
 from sb3_tocla.common.policies import MAX_SCALED_BOUND, OnlineActorCriticPolicy
 
@@ -125,6 +136,29 @@ class OnlineActorCritic(BaseAlgorithm):
     ) -> None:
         if isinstance(policy, str) and policy not in self.policy_aliases:
             raise ValueError(f"policy must be one of {sorted(self.policy_aliases)} or a policy class, got {policy!r}")
+        if not isinstance(policy, str) and not (isinstance(policy, type) and issubclass(policy, OnlineActorCriticPolicy)):
+            raise ValueError(f"policy must be 'MlpPolicy' or a subclass of OnlineActorCriticPolicy, got {policy!r}")
+        # checked before the env is made: a bad value fails at once
+        check_learning_rate("actor_learning_rate", actor_learning_rate)
+        check_learning_rate("critic_learning_rate", critic_learning_rate)
+        check_range("gamma", gamma, 0.0, 1.0)
+        check_positive("exploration_std", exploration_std)
+        check_positive("exploration_std_min", exploration_std_min)
+        if exploration_std_min > exploration_std:
+            raise ValueError(
+                f"exploration_std_min must be at most exploration_std ({exploration_std!r}), got {exploration_std_min!r}"
+            )
+        check_range("exploration_decay", exploration_decay, 0.0, 1.0, low_open=True)
+        check_bool("normalize_observations", normalize_observations)
+        check_bool("bootstrap_time_limits", bootstrap_time_limits)
+        check_integer("stats_window_size", stats_window_size, 1)
+        check_integer("verbose", verbose, 0)
+        if seed is not None:
+            check_integer("seed", seed, 0)
+        if tensorboard_log is not None and not isinstance(tensorboard_log, (str, os.PathLike)):
+            raise ValueError(f"tensorboard_log must be None or a folder path, got {tensorboard_log!r}")
+        if policy_kwargs is not None and not isinstance(policy_kwargs, dict):
+            raise ValueError(f"policy_kwargs must be None or a dict, got {policy_kwargs!r}")
         super().__init__(
             policy=policy,
             env=env,
@@ -139,14 +173,6 @@ class OnlineActorCritic(BaseAlgorithm):
         )
         if self.env is not None:
             check_spaces(type(self).__name__, self.observation_space, self.action_space)
-        check_learning_rate("actor_learning_rate", actor_learning_rate)
-        check_learning_rate("critic_learning_rate", critic_learning_rate)
-        check_range("gamma", gamma, 0.0, 1.0)
-        if not isinstance(exploration_std, (int, float)) or not exploration_std > 0:
-            raise ValueError(f"exploration_std must be a positive number, got {exploration_std!r}")
-        if not isinstance(exploration_std_min, (int, float)) or not exploration_std_min > 0:
-            raise ValueError(f"exploration_std_min must be a positive number, got {exploration_std_min!r}")
-        check_range("exploration_decay", exploration_decay, 0.0, 1.0, low_open=True)
 
         self.actor_learning_rate = actor_learning_rate
         self.critic_learning_rate = critic_learning_rate
@@ -155,7 +181,7 @@ class OnlineActorCritic(BaseAlgorithm):
         self.exploration_decay = exploration_decay
         self.exploration_std_min = exploration_std_min
         self.normalize_observations = normalize_observations
-        self.bootstrap_time_limits = bool(bootstrap_time_limits)
+        self.bootstrap_time_limits = bool(bootstrap_time_limits)  # a numpy bool as a plain one
 
         # Per-env learning state, created at the first learn(); saved with the model.
         self.exploration_stds: np.ndarray | None = None
@@ -164,6 +190,8 @@ class OnlineActorCritic(BaseAlgorithm):
         self._noise_rng = np.random.default_rng(seed)
         self._n_actor_updates = 0
         self._learner: Learner | None = None  # chosen by learn(): autograd or the compiled kernels
+        # saved with the model, so that load() can refuse another algorithm's file
+        self._algorithm_name = type(self).__name__
         self._reset_train_stats()
 
         if _init_setup_model:
@@ -263,6 +291,32 @@ class OnlineActorCritic(BaseAlgorithm):
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "policy.actor_optimizer", "policy.critic_optimizer"], []
 
+    @classmethod
+    def load(  # type: ignore[override]
+        cls: type[SelfOnlineActorCritic],
+        path: str | pathlib.Path | io.BufferedIOBase,
+        env: GymEnv | None = None,
+        device: th.device | str = "auto",
+        custom_objects: dict[str, Any] | None = None,
+        print_system_info: bool = False,
+        force_reset: bool = True,
+        **kwargs: Any,
+    ) -> SelfOnlineActorCritic:
+        """
+        Load a model saved by this algorithm; a file saved by another algorithm is refused, naming it.
+
+        :param path: the zip file (or a file-like object)
+        :param env: the environment to run the loaded model on (None: only predict)
+        :param device: the device of the model
+        :param custom_objects: objects to use instead of those in the file, by name
+        :param print_system_info: print the system info of the file and of this machine
+        :param force_reset: reset the environment before the next ``learn()``
+        :param kwargs: attributes to change when loading
+        :return: the model
+        """
+        check_saved_by(path, cls.__name__)
+        return super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
+
     def _setup_learn(
         self,
         total_timesteps: int,
@@ -282,6 +336,8 @@ class OnlineActorCritic(BaseAlgorithm):
         if env_resets or self._return_estimators is None or len(self._return_estimators) != self.n_envs:
             self._return_estimators = [self._make_return_estimator() for _ in range(self.n_envs)]
             self._pending = [deque() for _ in range(self.n_envs)]
+        if isinstance(self._last_obs, np.ndarray) and not np.isfinite(self._last_obs).all():
+            self._refuse_env_output(self._last_obs, np.zeros(self.n_envs), "first observation")
         self._stds_column = self.exploration_stds.astype(np.float32)[:, None]
         self._env_rows = np.arange(self.n_envs)
         self._critic_rows = self._env_rows + self.n_envs
@@ -380,6 +436,8 @@ class OnlineActorCritic(BaseAlgorithm):
 
         new_obs, rewards, dones, infos = self.env.step(actions.reshape((n_envs, *self.action_space.shape)))
         self.num_timesteps += n_envs
+        if not (np.isfinite(rewards).all() and np.isfinite(new_obs).all()):
+            self._refuse_env_output(new_obs, rewards)
         self._update_info_buffer(infos, dones)
 
         # Bootstrap value of S_{t+1}: 0 if terminated, V(S_{t+1}) otherwise, also at a time-limit
@@ -395,6 +453,8 @@ class OnlineActorCritic(BaseAlgorithm):
                 if done_list[i] and self.bootstrap_time_limits and infos[i].get("TimeLimit.truncated", False):
                     terminated[i] = False
                     next_obs[i] = infos[i]["terminal_observation"]
+                    if not np.isfinite(next_obs[i]).all():
+                        self._refuse_env_output(next_obs, rewards, "terminal observation")
         next_values, finite = learner.values(np.concatenate([next_obs, *heads]))
         self._check_finite(finite, "critic", f"V(S') is {next_values[:n_envs]}", hint=False)
 
@@ -449,6 +509,30 @@ class OnlineActorCritic(BaseAlgorithm):
 
         callback.update_locals(locals())
         return callback.on_step()
+
+    def _refuse_env_output(self, obs: np.ndarray, rewards: np.ndarray, what: str = "observation") -> None:
+        """
+        Raise a ValueError naming the env, the step and which of observation and reward is not finite
+        (not a DivergenceError: the networks are not at fault).
+
+        :param obs: the observations the envs returned, shape (n_envs, obs_dim)
+        :param rewards: the rewards, shape (n_envs,)
+        :param what: what ``obs`` holds, for the message
+        """
+        assert self.env is not None
+        for i in range(len(obs)):
+            for name, value in ((what, obs[i]), ("reward", rewards[i])):
+                if not np.isfinite(value).all():
+                    raise ValueError(
+                        f"The environment {self._env_name(i)} (env {i} of {self.n_envs}) returned a {name} that is "
+                        f"not finite at step {self.num_timesteps}: {value}. The algorithm learns only from finite "
+                        "observations and rewards: fix the environment, or wrap it to replace such values."
+                    )
+
+    def _env_name(self, index: int) -> str:
+        assert self.env is not None
+        spec = self.env.get_attr("spec", [index])[0]
+        return spec.id if spec is not None else type(self.env.get_attr("unwrapped", [index])[0]).__name__
 
     def _update_round(
         self,

@@ -97,6 +97,8 @@ class OnlineActorCriticPolicy(BasePolicy):
     ) -> None:
         if not isinstance(observation_space, spaces.Box) or len(observation_space.shape) != 1:
             raise ValueError(f"observation_space must be a one-dimensional Box, got {observation_space}")
+        if optimizer_kwargs is not None and not isinstance(optimizer_kwargs, dict):
+            raise ValueError(f"optimizer_kwargs must be None or a dict, got {optimizer_kwargs!r}")
         if optimizer_class in (th.optim.Adam, th.optim.AdamW):
             # the fused kernel: the same update as the default one, in one pass over the parameters
             optimizer_kwargs = dict(optimizer_kwargs or {})
@@ -112,10 +114,27 @@ class OnlineActorCriticPolicy(BasePolicy):
         )
         if net_arch is None:
             net_arch = dict(pi=[400, 300], vf=[400, 300])
-        if isinstance(net_arch, list):
+        if isinstance(net_arch, (list, tuple)):
             net_arch = dict(pi=list(net_arch), vf=list(net_arch))
-        if set(net_arch) != {"pi", "vf"}:
-            raise ValueError(f"net_arch must be a list of widths or dict(pi=[...], vf=[...]), got {net_arch!r}")
+        if (
+            not isinstance(net_arch, dict)
+            or set(net_arch) != {"pi", "vf"}
+            or not all(
+                isinstance(widths, (list, tuple))
+                and all(isinstance(w, (int, np.integer)) and not isinstance(w, bool) and w >= 1 for w in widths)
+                for widths in net_arch.values()
+            )
+        ):
+            raise ValueError(
+                "net_arch must be a list of hidden layer widths (integers >= 1) or dict(pi=[...], vf=[...]) of "
+                f"two such lists, got {net_arch!r}"
+            )
+        if not (isinstance(activation_fn, type) and issubclass(activation_fn, nn.Module)):
+            raise ValueError(f"activation_fn must be a torch.nn.Module class such as torch.nn.ReLU, got {activation_fn!r}")
+        if not (isinstance(optimizer_class, type) and issubclass(optimizer_class, th.optim.Optimizer)):
+            raise ValueError(f"optimizer_class must be a torch.optim.Optimizer class, got {optimizer_class!r}")
+        if not isinstance(fast_updates, bool):
+            raise ValueError(f"fast_updates must be True or False, got {fast_updates!r}")
         self.net_arch = net_arch
         self.activation_fn = activation_fn
         self.normalize_observations = normalize_observations
