@@ -124,7 +124,7 @@ class CaclaActor:
         targets = th.as_tensor(actions, device=self.device, dtype=th.float32).reshape(len(actions), -1)
         actor_loss = th.nn.functional.mse_loss(policy.actor_mean(features), targets)
         actor_loss_value = float(actor_loss.detach())
-        self._check_finite(math.isfinite(actor_loss_value), "actor", f"its loss is {actor_loss_value}")  # type: ignore[attr-defined]
+        self._check_finite(math.isfinite(actor_loss_value), "actor", "its loss is", actor_loss_value)  # type: ignore[attr-defined]
         policy.actor_optimizer.zero_grad(set_to_none=True)
         actor_loss.backward()
         th.nn.utils.clip_grad_norm_(policy.actor.parameters(), self.replay_max_grad_norm)
@@ -299,7 +299,7 @@ class CACLA(CaclaActor, OnlineActorCritic):
         values = policy.value(policy.scale_observation(th.as_tensor(obs, device=self.device)))
         critic_loss = th.nn.functional.mse_loss(values, targets)
         critic_loss_value = float(critic_loss.detach())
-        self._check_finite(math.isfinite(critic_loss_value), "critic", f"its replay loss is {critic_loss_value}")
+        self._check_finite(math.isfinite(critic_loss_value), "critic", "its replay loss is", critic_loss_value)
         policy.critic_optimizer.zero_grad(set_to_none=True)
         critic_loss.backward()
         policy.critic_optimizer.step()

@@ -425,7 +425,7 @@ class OnlineActorCritic(BaseAlgorithm):
         # A_t = clip(mu(S_t) + N(0, sigma^2), low, high)
         means, finite = learner.means(np.concatenate([obs, *(heads[i] for i in waiting)]) if waiting else obs)
         actions = means[:n_envs]
-        self._check_finite(finite, "actor", f"its output is {actions}", step=self.num_timesteps + n_envs, hint=False)
+        self._check_finite(finite, "actor", "its output is", actions, step=self.num_timesteps + n_envs, hint=False)
         noise = self._noise_rng.standard_normal(actions.shape, dtype=np.float32)
         noise *= self._stds_column
         actions += noise
@@ -436,7 +436,9 @@ class OnlineActorCritic(BaseAlgorithm):
 
         new_obs, rewards, dones, infos = self.env.step(actions.reshape((n_envs, *self.action_space.shape)))
         self.num_timesteps += n_envs
-        if not (np.isfinite(rewards).all() and np.isfinite(new_obs).all()):
+        reward_list = rewards.tolist()
+        # one sum each (a sum of finite values may overflow: the slow check then finds nothing)
+        if not (math.isfinite(sum(reward_list)) and math.isfinite(new_obs.sum())):
             self._refuse_env_output(new_obs, rewards)
         self._update_info_buffer(infos, dones)
 
@@ -456,11 +458,10 @@ class OnlineActorCritic(BaseAlgorithm):
                     if not np.isfinite(next_obs[i]).all():
                         self._refuse_env_output(next_obs, rewards, "terminal observation")
         next_values, finite = learner.values(np.concatenate([next_obs, *heads]))
-        self._check_finite(finite, "critic", f"V(S') is {next_values[:n_envs]}", hint=False)
+        self._check_finite(finite, "critic", "V(S') is", next_values[:n_envs], hint=False)
 
         # Each env's estimator hands out the targets that became ready, oldest first, each paired
         # with the oldest waiting (S, A).
-        reward_list = rewards.tolist()
         self._observe_transitions(obs, reward_list, next_obs, terminated)
         next_value_list = next_values.tolist()
         ready: list[list[tuple[np.ndarray, np.ndarray, float]]] = []
@@ -560,7 +561,7 @@ class OnlineActorCritic(BaseAlgorithm):
         advantages = targets - values
         advantage_list = advantages.tolist()
         critic_loss = 0.5 * sum(a * a for a in advantage_list) / len(advantage_list)
-        self._check_finite(math.isfinite(critic_loss), "critic", f"its loss is {critic_loss}")
+        self._check_finite(math.isfinite(critic_loss), "critic", "its loss is", critic_loss)
 
         actor_rows = None if rows is None else rows[1]
         for weights in self._actor_rule(obs, actions, advantages, stds):
@@ -594,7 +595,7 @@ class OnlineActorCritic(BaseAlgorithm):
             obs, actions, weights = obs[active], actions[active], weights[active]
             rows = None if rows is None else rows[active]
         actor_loss = self._learner.actor_step(obs, actions, weights, n_samples, rows)
-        self._check_finite(math.isfinite(actor_loss), "actor", f"its loss is {actor_loss}")
+        self._check_finite(math.isfinite(actor_loss), "actor", "its loss is", actor_loss)
         self._count_actor_step(actor_loss)
         return True
 
@@ -603,20 +604,23 @@ class OnlineActorCritic(BaseAlgorithm):
         self._stats["actor_loss"] += actor_loss
         self._stats["actor_steps"] += 1
 
-    def _check_finite(self, finite: bool, network: str, what: str, step: int | None = None, hint: bool = True) -> None:
+    def _check_finite(
+        self, finite: bool, network: str, what: str, value: object, step: int | None = None, hint: bool = True
+    ) -> None:
         """
         Raise :class:`DivergenceError` unless ``finite``, naming the network, the step and what was not finite.
 
         :param finite: whether the value is finite
         :param network: ``"actor"`` or ``"critic"``
-        :param what: what was not finite, e.g. ``"its loss is nan"``
+        :param what: what was not finite, e.g. ``"its loss is"``
+        :param value: the value, shown in the message (formatted only then: this runs at every step)
         :param step: the step to name (default: ``num_timesteps``)
         :param hint: advise a smaller learning rate of that network
         """
         if not finite:
             advice = f" Try a smaller {network}_learning_rate." if hint else ""
             step = self.num_timesteps if step is None else step
-            raise DivergenceError(f"The {network} diverged at step {step}: {what}.{advice}")
+            raise DivergenceError(f"The {network} diverged at step {step}: {what} {value}.{advice}")
 
     # ---- logging -----------------------------------------------------------------------------------
 
