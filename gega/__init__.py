@@ -3,7 +3,7 @@
 numpy only: no torch, no Stable-Baselines3.
 """
 
-from gega.checkpoint import CheckpointMismatchError
+from gega.checkpoint import CheckpointMismatchError, CheckpointWarning
 from gega.core import GEGA, Candidate
 from gega.driver import Result, load_result, run
 from gega.fitness import FitnessByApproximation, Pruned, PruningError, run_seed
@@ -13,6 +13,7 @@ __all__ = [
     "GEGA",
     "Candidate",
     "CheckpointMismatchError",
+    "CheckpointWarning",
     "FitnessByApproximation",
     "Gene",
     "Pruned",

@@ -260,7 +260,8 @@ class GEGA:
         Give the fitness of a candidate handed out by :meth:`ask`.
 
         :param index: the candidate's ``index``
-        :param fitness: its fitness (NaN counts as the worst), or a bound when ``pruned``
+        :param fitness: its fitness, or a bound when ``pruned``; a value that is not finite (NaN,
+            +-inf: a failed evaluation) counts as the worst, whichever way the GA optimises
         :param pruned: ``fitness`` is a bound that the true fitness is no better than, and that is
             itself no better than the candidate's ``stop_at`` (not for a candidate asked again
             with ``pruned`` True: that one needs its true fitness)
@@ -278,7 +279,7 @@ class GEGA:
                 f"candidate {index}: a pruned fitness must be a bound no better than its stop_at "
                 f"({candidate.stop_at!r}), got {fitness!r}"
             )
-        candidate.fitness = self.worst_fitness if math.isnan(fitness) else fitness
+        candidate.fitness = fitness if math.isfinite(fitness) else self.worst_fitness
         candidate.pruned = pruned
         if not self.population and all(c.fitness is not None for c in self.candidates):
             self.population = list(self.candidates)

@@ -6,10 +6,15 @@ import json
 import math
 import multiprocessing
 import os
+import pickle
+import re
+import signal
+import sys
 import time
 import traceback
+from collections import deque
 from collections.abc import Callable
-from concurrent.futures import Executor, Future, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -17,7 +22,7 @@ from typing import Any, NamedTuple
 
 from gega.checkpoint import Checkpoint, read
 from gega.core import GEGA, Candidate
-from gega.fitness import FitnessByApproximation, Pruned, PruningError, as_fitness, run_seed
+from gega.fitness import FitnessByApproximation, Pruned, PruningError, as_fitness, check_fitness, is_real, run_seed
 
 __all__ = ["Result", "load_result", "run"]
 
@@ -117,18 +122,17 @@ class _Records:
         return None
 
     def final_runs(self, candidate: Candidate, genome: dict[str, float]) -> list[dict[str, Any]]:
-        """The latest run of each repeat for this genome, in repeat order."""
+        """The latest run of each repeat for this genome, in repeat order (a repeat not recorded is left out)."""
         latest = []
         for repeat in range(self.repeats):
             same = [r for r in self.runs.get((candidate.index, repeat), []) if self._same_genome(r, genome)]
-            if not same:
-                break
-            latest.append(same[-1])
+            if same:
+                latest.append(same[-1])
         return latest
 
     def combine_error(self, candidate: Candidate, genome: dict[str, float]) -> str | None:
         same = [r for r in self.fitness.get(candidate.index, []) if self._same_genome(r, genome)]
-        return same[-1]["error"] if same else None
+        return same[-1].get("error") if same else None  # the first checkpoints had no error in fitness lines
 
 
 def _stop_at(ga: GEGA, candidate: Candidate, pruning: bool) -> float | None:
@@ -204,9 +208,14 @@ def load_result(path: str | Path) -> Result:
 
     :param path: the checkpoint file
     :return: the result (``stop_reason="incomplete"`` when the run had not finished)
+    :raises ValueError: for a file that is not a checkpoint, or whose header cannot be read (see
+        :func:`gega.checkpoint.read`, which also warns of each other line it skips)
     """
     header, records_list, _ = read(path)
-    ga = GEGA.from_settings(header["settings"])
+    try:
+        ga = GEGA.from_settings(header["settings"])
+    except (TypeError, ValueError, KeyError) as error:
+        raise ValueError(f"{path}, line 1: the header's settings make no GEGA: {_error_text(error)}") from None
     records = _Records(ga, header["repeats"], records_list)
     pruning = records.pruning_off is None
     while not ga.done:
@@ -234,6 +243,7 @@ def run(
     checkpoint: str | Path | None = None,
     resume: bool = False,
     prune: bool = True,
+    timeout: float | None = None,
     verbose: int = 1,
     metadata: dict[str, Any] | None = None,
 ) -> Result:
@@ -241,10 +251,11 @@ def run(
     Run the GA to its end.
 
     Every run of every candidate is a task for the executor; results are written to the checkpoint
-    as they finish, and told to the GA once all runs of a candidate are in. A run that raises, or
-    whose worker dies, is recorded with its error and its genome gets the worst fitness. A dead
-    worker breaks the driver's own pool and every task the pool held: those run again one at a time
-    in a new pool, so that only the task whose worker dies is recorded as failed.
+    as they finish, and told to the GA once all runs of a candidate are in. A run that raises, whose
+    worker dies, that runs past ``timeout``, or whose fitness is not a finite real number, is
+    recorded with its error and its genome gets the worst fitness. A dead worker breaks the
+    driver's own pool and every task the pool held: those run again one at a time in a new pool, so
+    that only the task whose worker dies is recorded as failed.
 
     With a prunable fitness and ``prune``, each child's runs get its ``stop_at`` and may stop once
     the child cannot be accepted; the population, every decision, the statistics and the best are
@@ -252,15 +263,28 @@ def run(
     :class:`~gega.PruningError`, pruning is turned off for good (recorded in the checkpoint) and
     the study is replayed without it, re-running only what a pruned record cannot answer.
 
+    On an interrupt (Ctrl-C: ``KeyboardInterrupt``) or any other exception, the driver's own worker
+    processes are terminated at once, the runs in flight are cancelled (not recorded: a resume runs
+    them again), nothing more is written to the checkpoint, and the exception is raised again.
+
     :param ga: the genetic algorithm (a new one: the driver replays the checkpoint into it)
     :param fitness: ``fitness(genome) -> value``, or a :class:`~gega.FitnessByApproximation`
-    :param workers: with no ``executor``: 1 runs in this process, N > 1 in a pool of N processes
+    :param workers: with no ``executor``, the number of worker processes the runs go to (spawned:
+        the fitness must be picklable). With ``workers=1`` a fitness that cannot go to a process
+        (a lambda, a local function, one defined in the script or session being run) runs in this
+        process instead, where a crash of it ends the study. With an ``executor`` and a ``timeout``:
+        the number of runs the executor runs at once
     :param executor: any ``concurrent.futures.Executor`` (e.g. Dask's ``Client.get_executor()``)
     :param checkpoint: the checkpoint file (None: no checkpoint)
     :param resume: continue the run recorded in ``checkpoint`` without re-running what finished
     :param prune: stop the runs of children that can no longer be accepted, when the fitness is
         prunable (``FitnessByApproximation(..., prunable=True)``); ignored otherwise. Not part of the
         checkpoint's settings: a study may be resumed with the other choice
+    :param timeout: seconds a run may take (None: no limit), counted from when it is handed to a
+        worker: with a timeout, at most ``workers`` runs are handed out at a time. A run past it is
+        recorded as failed; in the driver's own pool its worker is killed and the pool replaced (the
+        other runs it held run again), with an ``executor`` its future is cancelled (see
+        docs/gega.md, "Failures"). Not part of the checkpoint's settings
     :param verbose: 0 silent, 1 a progress bar over generations with the current best
     :param metadata: what else defines the study (e.g. the fitness's env and budget), JSON-serialisable:
         written to the checkpoint's header, and on resume checked like the GA's settings
@@ -268,11 +292,20 @@ def run(
     """
     if ga.candidates:
         raise ValueError("run() needs a GA that has not started (ga.candidates is not empty)")
-    if not isinstance(workers, int) or workers < 1:
+    if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
         raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    if timeout is not None and not (
+        isinstance(timeout, (int, float)) and not isinstance(timeout, bool) and 0 < timeout < math.inf
+    ):
+        raise ValueError(f"timeout must be a number of seconds > 0, or None for no limit, got {timeout!r}")
     if resume and checkpoint is None:
         raise ValueError("resume=True needs a checkpoint path")
+    try:
+        json.dumps(metadata)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"metadata must be JSON-serialisable (numbers, strings, lists, dicts): {error}") from None
     fit = as_fitness(fitness)
+    in_process = executor is None and _runs_in_process(fit, workers, timeout)
     header = dict(settings=ga.settings(), repeats=fit.repeats, metadata=metadata)
     log = Checkpoint(checkpoint, header, resume) if checkpoint else None
     records = _Records(ga, fit.repeats, log.records if log else [])
@@ -280,8 +313,8 @@ def run(
 
     bar = _progress(ga, verbose)
     try:
-        with _WorkerPool(workers, executor) as pool:
-            evaluator = _Evaluator(ga, fit, records, log, pool)
+        with _WorkerPool(workers, executor, in_process=in_process) as pool:
+            evaluator = _Evaluator(ga, fit, records, log, pool, timeout)
             while not ga.done:
                 invalid = evaluator.evaluate(_tell_recorded(ga, records, pruning))
                 if invalid is not None:
@@ -303,6 +336,52 @@ def run(
     return _result(ga, records)
 
 
+# a script whose code runs only when it is the main module, not when a spawned worker imports it
+_MAIN_GUARD = re.compile(r"""__name__\s*==\s*['"]__main__['"]|['"]__main__['"]\s*==\s*__name__""")
+
+
+def _runs_in_process(fit: FitnessByApproximation, workers: int, timeout: float | None) -> bool:
+    """
+    Whether the runs go to this process rather than to spawned worker processes: only with one
+    worker and no timeout (which only a worker process can enforce), and then only when a worker
+    process could not run the fitness, or would run the script's study again.
+
+    :raises ValueError: when worker processes are needed and cannot run the fitness
+    """
+    main = sys.modules.get("__main__")
+    name = getattr(getattr(main, "__spec__", None), "name", None)
+    # multiprocessing imports the main script again in each worker it spawns, to find what was
+    # defined there: not a package's __main__.py, nor an interactive session, which it leaves alone
+    script = None if name is not None and name.rpartition(".")[2] == "__main__" else getattr(main, "__file__", None)
+    try:
+        pickled = pickle.dumps(fit.run)
+    except Exception as error:
+        pickled = b""
+        why = f"it cannot be pickled ({_error_text(error)}): define it at the top level of a module"
+    else:
+        why = None
+        if script is not None and not _guarded(script):
+            why = f'each worker would run {script} again as it starts: put its code under `if __name__ == "__main__":`'
+        elif script is None and b"__main__" in pickled:
+            why = "it is defined in __main__, which a worker process does not import: define it in a module"
+    if workers == 1 and timeout is None:
+        # a fitness defined in the script runs in this process too, as it always did: a worker
+        # finds only what the script defines outside its `if __name__ == "__main__":` block
+        return why is not None or b"__main__" in pickled
+    if why is not None:
+        needs = f"workers={workers}" + (" with a timeout" if timeout is not None else "")
+        raise ValueError(f"{needs} runs the fitness in worker processes, but {why}")
+    return False
+
+
+def _guarded(script: str) -> bool:
+    """Whether the script's code runs only when it is the main module (True too if it cannot be read: a frozen program)."""
+    try:
+        return bool(_MAIN_GUARD.search(Path(script).read_text(encoding="utf-8")))
+    except (OSError, UnicodeError):
+        return True
+
+
 def _write(record: dict[str, Any], records: _Records, log: Checkpoint | None) -> None:
     if log:
         log.write(record)
@@ -316,6 +395,9 @@ def _worker_init() -> None:
     # one thread per worker process, set before any numerical library starts its thread pool
     for name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
         os.environ[name] = "1"
+    # Ctrl-C in a terminal signals the whole process group: the driver stops its workers itself, and
+    # a worker that died of it first would break the pool and print a traceback per process
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _make_pool(workers: int) -> ProcessPoolExecutor:
@@ -323,8 +405,25 @@ def _make_pool(workers: int) -> ProcessPoolExecutor:
     return ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"), initializer=_worker_init)
 
 
+def _stop(pool: ProcessPoolExecutor) -> None:
+    """
+    Stop a process pool now: its processes are terminated (killed if they outlast a second), not
+    waited for, and what they held is lost; ``shutdown`` would wait for the runs in progress.
+    """
+    processes = list((pool._processes or {}).values())  # no public handle on them before Python 3.14
+    for process in processes:
+        process.terminate()
+    pool.shutdown(wait=False, cancel_futures=True)
+    deadline = time.monotonic() + 1.0
+    for process in processes:
+        process.join(max(0.0, deadline - time.monotonic()))
+        if process.is_alive():  # a fitness that handles SIGTERM and goes on
+            process.kill()
+            process.join()
+
+
 class _InlineExecutor(Executor):
-    """Runs each task in this process when it is submitted (``workers=1``)."""
+    """Runs each task in this process when it is submitted (``workers=1`` with a fitness that cannot go to a process)."""
 
     def submit(self, fn, /, *args, **kwargs):  # type: ignore[override]
         future: Future = Future()
@@ -339,19 +438,23 @@ class _InlineExecutor(Executor):
 
 class _WorkerPool:
     """
-    Where the runs go, as a context manager: the executor given, or else the driver's own, this
-    process for ``workers=1`` and a pool of ``workers`` processes otherwise. A dead worker breaks a
-    process pool for good: :meth:`replace` starts a new one. The driver's own process pool is shut
-    down on leaving the ``with`` block; an executor given is left running.
+    Where the runs go, as a context manager: the executor given, or else the driver's own, a pool
+    of ``workers`` processes, or this process. A dead worker breaks a process pool for good, and
+    killing its processes is the only way to stop a run in it: :meth:`replace` starts a new one.
+    The driver's own process pool is shut down on leaving the ``with`` block, its processes
+    terminated at once when the block is left by an exception (Ctrl-C); an executor given is left
+    running.
 
-    :param workers: with no ``executor``: 1 runs in this process, N > 1 in a pool of N processes
+    :param workers: with no ``executor``: the number of worker processes
     :param executor: any ``concurrent.futures.Executor`` to submit to instead
+    :param in_process: with one worker and no ``executor``, run in this process instead of in a
+        worker process
     """
 
-    def __init__(self, workers: int, executor: Executor | None = None) -> None:
+    def __init__(self, workers: int, executor: Executor | None = None, *, in_process: bool = True) -> None:
         self.workers = workers
         #: whether the pool is the driver's own process pool, the tasks of which may be run again in a new one
-        self.owned = executor is None and workers > 1
+        self.owned = executor is None and not (workers == 1 and in_process)
         if executor is None:
             executor = _make_pool(workers) if self.owned else _InlineExecutor()
         self._executor = executor
@@ -359,8 +462,11 @@ class _WorkerPool:
     def __enter__(self) -> _WorkerPool:
         return self
 
-    def __exit__(self, *exc_info: object) -> None:
-        self.shutdown()
+    def __exit__(self, exc_type: type[BaseException] | None, *exc_info: object) -> None:
+        if exc_type is None:
+            self.shutdown()
+        elif self.owned:  # interrupted or failed: the runs in progress are not waited for
+            _stop(self._executor)  # type: ignore[arg-type]
 
     def submit(self, fn: Callable[..., Any], *args: Any) -> Future:
         """
@@ -379,8 +485,8 @@ class _WorkerPool:
             return future
 
     def replace(self) -> None:
-        """Shut the current pool down, cancelling what it still holds, and go on in a new process pool."""
-        self._executor.shutdown(cancel_futures=True)
+        """Stop the current process pool, its processes and what they hold, and go on in a new one."""
+        _stop(self._executor)  # type: ignore[arg-type]
         self._executor = _make_pool(self.workers)
 
     def shutdown(self) -> None:
@@ -411,6 +517,10 @@ def _error_text(error: BaseException) -> str:
     return "".join(traceback.format_exception_only(error)).strip()
 
 
+def _order(task: _Task) -> tuple[int, int]:
+    return task.candidate.index, task.repeat
+
+
 class _Evaluator:
     """
     Evaluates the candidates no record answers: runs their missing runs in the pool, records each
@@ -421,16 +531,24 @@ class _Evaluator:
     :param records: the records so far, to which every new record is added
     :param log: the checkpoint every new record is written to (None: no checkpoint)
     :param pool: where the runs go
+    :param timeout: seconds a run may take from when it is handed to a worker (None: no limit)
     """
 
     def __init__(
-        self, ga: GEGA, fit: FitnessByApproximation, records: _Records, log: Checkpoint | None, pool: _WorkerPool
+        self,
+        ga: GEGA,
+        fit: FitnessByApproximation,
+        records: _Records,
+        log: Checkpoint | None,
+        pool: _WorkerPool,
+        timeout: float | None = None,
     ) -> None:
         self.ga = ga
         self.fit = fit
         self.records = records
         self.log = log
         self.pool = pool
+        self.timeout = timeout
         self._invalid: list[str] = []  # why pruning is not exact, as found out by the current evaluate()
 
     def evaluate(self, requests: list[tuple[Candidate, float | None]]) -> str | None:
@@ -443,8 +561,14 @@ class _Evaluator:
             the study is to be replayed without pruning), else None
         """
         self._invalid = []
-        lost = self._run_together(self._missing_runs(requests))
-        self._run_one_at_a_time(lost)
+        lost = self._run(self._missing_runs(requests), retry_lost=self.pool.owned)
+        # A dead worker breaks the whole pool, and every task it held fails with it: retry those one
+        # at a time in a new pool, so that only the task that kills its worker is recorded as failed.
+        if lost:
+            self.pool.replace()
+        for task in lost:
+            if self._run([task], retry_lost=False):
+                self.pool.replace()
         return self._invalid[0] if self._invalid else None
 
     def _missing_runs(self, requests: list[tuple[Candidate, float | None]]) -> list[_Task]:
@@ -458,26 +582,81 @@ class _Evaluator:
                 self._tell_if_complete(c, stop_at)
         return tasks
 
-    def _run_together(self, tasks: list[_Task]) -> list[_Task]:
-        """Run the tasks in parallel, collecting them in a fixed order; returns those whose worker died."""
-        futures = {self._submit(task): task for task in tasks}
+    def _run(self, tasks: list[_Task], retry_lost: bool) -> list[_Task]:
+        """
+        Run the tasks in parallel, recording each as it finishes (those that finish together in a
+        fixed order): all at once, or with a timeout ``workers`` at a time, so that a run's time
+        counts from when it is handed to a worker.
+
+        :param tasks: the runs
+        :param retry_lost: leave a run whose worker died unrecorded, to be run again
+        :return: the runs whose worker died
+        """
+        waiting = deque(tasks)
+        running: dict[Future, tuple[_Task, float]] = {}  # each with when it was handed out
+        at_once = len(tasks) if self.timeout is None else self.pool.workers
         lost = []
-        pending = set(futures)
-        while pending:
-            finished, pending = wait(pending, return_when="FIRST_COMPLETED")
-            for future in sorted(finished, key=lambda f: (futures[f].candidate.index, futures[f].repeat)):
-                if not self._collect(future, futures[future], retry_lost=self.pool.owned):
-                    lost.append(futures[future])
+        try:
+            while waiting or running:
+                while waiting and len(running) < at_once:
+                    task = waiting.popleft()
+                    running[self._submit(task)] = (task, time.monotonic())
+                finished, _ = wait(running, timeout=self._time_left(running), return_when=FIRST_COMPLETED)
+                for future in sorted(finished, key=lambda f: _order(running[f][0])):
+                    task, _ = running.pop(future)
+                    if not self._collect(future, task, retry_lost):
+                        lost.append(task)
+                if self._overdue(running):
+                    lost += self._stop_overdue(running, waiting, retry_lost)
+        except BaseException:
+            # interrupted (Ctrl-C) or failed: what an executor given still holds is not to run on
+            for future in running:
+                future.cancel()
+            raise
         return lost
 
-    def _run_one_at_a_time(self, lost: list[_Task]) -> None:
-        # A dead worker breaks the whole pool, and every task it held fails with it: retry those one
-        # at a time in a new pool, so that only the task that kills its worker is recorded as failed.
-        if lost:
+    def _time_left(self, running: dict[Future, tuple[_Task, float]]) -> float | None:
+        """Seconds until the first of the running tasks is overdue (None: no timeout)."""
+        if self.timeout is None:
+            return None
+        return max(0.0, min(started for _, started in running.values()) + self.timeout - time.monotonic())
+
+    def _overdue(self, running: dict[Future, tuple[_Task, float]]) -> list[Future]:
+        if self.timeout is None:
+            return []
+        now = time.monotonic()
+        return [f for f, (_, started) in running.items() if not f.done() and now - started >= self.timeout]
+
+    def _stop_overdue(
+        self, running: dict[Future, tuple[_Task, float]], waiting: deque[_Task], retry_lost: bool
+    ) -> list[_Task]:
+        """
+        Record the running tasks past the timeout as failed, and stop them: a process pool's by
+        replacing the pool, whose other tasks then go back to the front of ``waiting``, to run again
+        (those that finished meanwhile are recorded); an executor's by cancelling their futures, which
+        does not stop a call already running (Dask runs it to its end and drops its result).
+
+        :return: the tasks of the pool whose worker had died meanwhile
+        """
+        overdue = sorted(self._overdue(running), key=lambda f: _order(running[f][0]))
+        now = time.monotonic()
+        stopped = [(running.pop(f), f) for f in overdue]
+        lost = []
+        if self.pool.owned:
+            done = sorted((f for f in running if f.done()), key=lambda f: _order(running[f][0]))
+            for future in done:
+                task, _ = running.pop(future)
+                if not self._collect(future, task, retry_lost):
+                    lost.append(task)
+            waiting.extendleft(sorted((task for task, _ in running.values()), key=_order, reverse=True))
+            running.clear()
             self.pool.replace()
-        for task in lost:
-            if not self._collect(self._submit(task), task, retry_lost=False):
-                self.pool.replace()
+        for (task, started), future in stopped:
+            future.cancel()
+            self._record(
+                task, error=f"timed out: the run took longer than timeout={self.timeout!r} s", wall_time=now - started
+            )
+        return lost
 
     def _submit(self, task: _Task) -> Future:
         return self.pool.submit(_timed_run, self.fit.run, self.ga.genome(task.candidate), task.seed, task.stop_at)
@@ -547,14 +726,19 @@ class _Evaluator:
         results = [Pruned(r["result"]) if r.get("pruned") else r["result"] for r in runs]
         pruned = any(isinstance(r, Pruned) for r in results)
         try:
-            value = float(self.fit.combine(results))
+            combined = self.fit.combine(results)
         except Exception as failure:
             if isinstance(failure, PruningError) and stop_at is not None:
                 self._invalid.append(f"candidate {c.index}: {failure}")
                 return None
             # a combine that fails is a failed evaluation, recorded as such (a PruningError too when no bound was used)
             return self.ga.worst_fitness, "combine: " + _error_text(failure), False
-        if pruned and (math.isnan(value) or not self.ga.bound_settles(value, stop_at)):
-            self._invalid.append(f"candidate {c.index}: combine gave the bound {value!r}, not settled by stop_at={stop_at!r}")
+        if pruned and not (is_real(combined) and not math.isnan(combined) and self.ga.bound_settles(float(combined), stop_at)):
+            self._invalid.append(
+                f"candidate {c.index}: combine gave the bound {combined!r}, not settled by stop_at={stop_at!r}"
+            )
             return None
-        return value, None, pruned
+        try:
+            return check_fitness(combined), None, pruned
+        except (TypeError, ValueError) as failure:  # no finite real number: a failed evaluation too
+            return self.ga.worst_fitness, "combine: " + _error_text(failure), False

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -51,7 +52,10 @@ class FitnessByApproximation:
         ``prunable``); picklable for process pools, and its result JSON-serialisable (numbers, lists,
         dicts; numpy arrays are converted) for the checkpoint
     :param combine: ``combine(results) -> fitness``, from the list of the ``repeats`` results in
-        repeat order (with :class:`Pruned` among them: a bound, as above)
+        repeat order (with :class:`Pruned` among them: a bound, as above). The fitness must be a
+        real number (an int or a float, not a string, None or a bool: those are not converted); a
+        value that is not, or is not finite (NaN, +-inf), is a failed evaluation, recorded with the
+        reason, with the worst fitness
     :param repeats: the number of runs, >= 1
     :param prunable: whether ``run`` takes ``stop_at`` and ``combine`` handles :class:`Pruned`
         results as described above
@@ -74,6 +78,28 @@ class FitnessByApproximation:
         self.prunable = bool(prunable)
 
 
+def is_real(value: Any) -> bool:
+    """Whether ``value`` is a real number: an int or a float (numpy's too), not a bool."""
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+
+
+def check_fitness(value: Any) -> float:
+    """
+    A fitness value as a float.
+
+    :param value: what a fitness function (or a ``combine``) returned
+    :return: it as a float
+    :raises TypeError: if it is not a real number (a string, None, a bool, an array...): it is not converted
+    :raises ValueError: if it is not finite (NaN, +-inf): such a value is a failed evaluation, whose
+        fitness is the worst, whichever way the study optimises
+    """
+    if not is_real(value):
+        raise TypeError(f"the fitness must be a real number (an int or a float), got {value!r} ({type(value).__name__})")
+    if not math.isfinite(value):
+        raise ValueError(f"the fitness must be finite, got {value!r}")
+    return float(value)
+
+
 class _Single:
     """A plain ``fitness(genome) -> value`` as one run; picklable if the function is."""
 
@@ -81,7 +107,7 @@ class _Single:
         self.function = function
 
     def __call__(self, genome: dict[str, float], seed: int) -> float:
-        return float(self.function(genome))
+        return check_fitness(self.function(genome))
 
 
 def _only(results: Sequence[float]) -> float:
@@ -89,7 +115,11 @@ def _only(results: Sequence[float]) -> float:
 
 
 def as_fitness(fitness: Callable[[dict[str, float]], float] | FitnessByApproximation) -> FitnessByApproximation:
-    """The fitness in its general form: a plain function becomes one run, combined as itself."""
+    """
+    The fitness in its general form: a plain function becomes one run, combined as itself. Its run
+    fails (the error is recorded, the genome gets the worst fitness) when the function returns what
+    :func:`check_fitness` refuses: not a real number, or not finite.
+    """
     if isinstance(fitness, FitnessByApproximation):
         return fitness
     if not callable(fitness):

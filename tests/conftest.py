@@ -63,3 +63,9 @@ class ConstantReward(gym.Env):
     def step(self, action):
         self.t += 1
         return np.zeros(1, dtype=np.float32), 1.0, False, self.t >= self.max_steps, {}
+
+
+# an env id that spawned worker processes know too: gymnasium.make("conftest:TuningMoveToTarget-v0")
+# imports this module, which registers it
+if "TuningMoveToTarget-v0" not in gym.registry:
+    gym.register("TuningMoveToTarget-v0", entry_point=MoveToTarget)

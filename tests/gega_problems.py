@@ -1,11 +1,12 @@
 """Test problems for GEGA, importable by worker processes (spawned workers re-import them)."""
 
 import os
+import threading
 import time
 
 import numpy as np
 
-from gega import FitnessByApproximation, Gene, Pruned, PruningError
+from gega import FitnessByApproximation, Gene, Pruned, PruningError, run_seed
 
 
 def rosenbrock(genome: dict) -> float:
@@ -52,6 +53,33 @@ def failing(genome: dict) -> float:
 def dying(genome: dict) -> float:
     if genome["x0"] > 0.8:
         os._exit(3)  # the worker process dies
+    return rosenbrock(genome)
+
+
+# what a hanging run waits for: set by nobody in a worker process (the driver kills it), by the test
+# in this process (for an executor of threads, whose runs cannot be killed)
+RELEASE = threading.Event()
+HANG_SECONDS = 600.0
+
+
+def hanging(genome: dict) -> float:
+    """Where dying dies, this hangs."""
+    if genome["x0"] > 0.8:
+        RELEASE.wait(HANG_SECONDS)
+    return rosenbrock(genome)
+
+
+def dozing(genome: dict) -> float:
+    """Where dying dies, this sleeps for 8 s: a hang that ends (for a Dask worker, which is not killed)."""
+    if genome["x0"] > 0.8:
+        time.sleep(8.0)
+    return rosenbrock(genome)
+
+
+def refusing(genome: dict) -> float:
+    """Where dying dies, this raises: the failures a study of dying or hanging must record, and nothing else."""
+    if genome["x0"] > 0.8:
+        raise RuntimeError("refused on purpose")
     return rosenbrock(genome)
 
 
@@ -126,6 +154,21 @@ def study(checkpoint=None, resume=False, workers=1, executor=None, seed=11, gene
     ga = gega.GEGA(box_genes(3, -2.0, 2.0, sigma=0.4), population_size=6, generations=generations, batch=batch, seed=seed)
     fitness = FitnessByApproximation(run, mean_of_means, repeats=2)
     return gega.run(ga, fitness, workers=workers, executor=executor, checkpoint=checkpoint, resume=resume, verbose=0)
+
+
+def children_hang_run(genome: dict, seed: int) -> list[float]:
+    """noisy_run, but the runs of the children of study() hang (those of its initial population do not)."""
+    if seed not in {run_seed(11, i, r) for i in range(6) for r in range(2)}:
+        time.sleep(HANG_SECONDS)
+    return noisy_run(genome, seed)
+
+
+def interrupted_study(checkpoint: str, workers: int | str) -> None:
+    """study() with hanging children, to interrupt: in ``workers`` processes, or ``"inline"`` in this one."""
+    if workers == "inline":  # a local function: not picklable, so it runs in this process
+        study(checkpoint, resume=True, generations=10, run=lambda genome, seed: children_hang_run(genome, seed))
+    else:
+        study(checkpoint, resume=True, workers=int(workers), generations=10, run=children_hang_run)
 
 
 if __name__ == "__main__":

@@ -112,22 +112,80 @@ def test_paper_values_are_table_iii(tmp_path):
     assert kwargs == {name: mean for name, (mean, _) in TABLE_III["CACLA"].items()}
 
 
-@pytest.mark.parametrize(
-    "argv, message",
-    [
-        (["learn", "--algos", "PPO"], "unknown algorithm 'PPO'"),
-        (["learn", "--preset", "huge"], "invalid choice: 'huge'"),
-        (["learn", "--workers", "0"], "--workers must be >= 1"),
-        (["learn", "--values", "optimised"], "needs every optimisation run of AC"),
-        (["report"], "holds no experiment"),
-        (["learn", "--kwargs", "[1]"], "must be a JSON object"),
-    ],
-)
-def test_bad_input_is_named(tmp_path, capsys, argv, message):
+def _no_work(*args, **kwargs):
+    raise AssertionError("the work started")
+
+
+# every option of every subcommand, with values it refuses before any work: (arguments, what the message says)
+REFUSALS = [
+    (["frobnicate"], "argument {optimise,learn,report}: invalid choice: 'frobnicate'"),
+    (["learn", "--output", "{file}"], "argument --output: must be a folder (existing or new)"),
+    (["report", "--output", "{file}"], "argument --output: must be a folder (existing or new)"),
+    (["report"], "holds no experiment (no experiment.json)"),
+    (["learn", "--preset", "huge"], "argument --preset: invalid choice: 'huge'"),
+    (["learn", "--algos", "PPO"], "argument --algos: unknown algorithm 'PPO': choose from AC, CACLA, FAC, TOCLA"),
+    (["optimise", "--algos", "AC", "AC"], "argument --algos: each algorithm once, got AC more than once"),
+    (["optimise", "--variant", "mine"], "argument --variant: invalid choice: 'mine'"),
+    (["learn", "--kwargs", "{"], "argument --kwargs: must be a JSON object, got '{', which is not valid JSON"),
+    (["learn", "--kwargs", "[1]"], "argument --kwargs: must be a JSON object ({...}), got '[1]'"),
+    (["learn", "--kwargs", '{"gamma": 7}'], "--kwargs and --variant package make no AC model that runs: ValueError: gamma"),
+    (["optimise", "--kwargs", '{"gamma": 7}'], "--kwargs and --variant package make no AC model that runs: ValueError: gamma"),
+    (["optimise", "--kwargs", '{"critic_learning_rate": 0.1}'], "make no AC model that runs: ValueError: the genome sets"),
+    (["learn", "--seed", "-1"], "argument --seed: must be an integer >= 0, got '-1'"),
+    (["optimise", "--workers", "0"], "argument --workers: must be an integer >= 1, got '0'"),
+    (["learn", "--workers", "-3"], "argument --workers: must be an integer >= 1, got '-3'"),
+    (["learn", "--dask-scheduler", "nonsense"], "argument --dask-scheduler: cannot connect to 'nonsense'"),
+    (["learn", "--verbose", "-1"], "argument --verbose: invalid choice: -1"),
+    (["learn", "--values", "best"], "argument --values: invalid choice: 'best'"),
+    (["learn", "--values", "optimised"], "--values optimised needs every optimisation run of AC"),
+    (["learn", "--average", "median"], "argument --average: invalid choice: 'median'"),
+    (["report", "--solved-return", "nan"], "argument --solved-return: must be a finite number, got 'nan'"),
+]  # --no-prune is a flag: it takes no value
+
+
+@pytest.mark.parametrize("argv, message", REFUSALS, ids=["-".join(argv).replace("--", "") for argv, _ in REFUSALS])
+def test_a_bad_value_of_every_option_is_refused_before_any_work(tmp_path, capsys, monkeypatch, argv, message):
+    import sb3_tocla.experiments.learn
+    import sb3_tocla.experiments.optimise
+    import sb3_tocla.experiments.report
+
+    monkeypatch.setattr(sb3_tocla.experiments.optimise, "run_optimisation", _no_work)
+    monkeypatch.setattr(sb3_tocla.experiments.learn, "run_learning", _no_work)
+    monkeypatch.setattr(sb3_tocla.experiments.report, "make_report", _no_work)
+    output, file = tmp_path / "x", tmp_path / "a_file"
+    file.write_text("")
+    running = ["--preset", "smoke", "--algos", "AC", "--verbose", "0"] if argv[0] in ("optimise", "learn") else []
+    argv = [argv[0], "--output", str(output), *running, *(str(file) if a == "{file}" else a for a in argv[1:])]
     with pytest.raises(SystemExit) as exit_info:
-        cli.main([*argv, "--output", str(tmp_path / "x")] + (["--verbose", "0"] if argv[0] != "report" else []))
+        cli.main(argv)
     assert exit_info.value.code == 2
     assert message in capsys.readouterr().err
+    assert not output.exists()  # nothing written
+
+
+def test_a_model_error_stops_optimise_and_learn_before_any_run(tmp_path, capsys):
+    for command in ("optimise", "learn"):
+        out = tmp_path / command
+        with pytest.raises(SystemExit) as exit_info:
+            cli.main([command, "--preset", "smoke", "--output", str(out), "--algos", "TOCLA", "--kwargs", '{"gamma": 7}'])
+        assert exit_info.value.code == 2
+        assert "TOCLA model that runs: ValueError: gamma must be a number in [0.0, 1.0], got 7" in capsys.readouterr().err
+        assert not out.exists()
+
+
+def _fails(genome):
+    raise ValueError("this genome's run fails")
+
+
+def test_optimise_exits_1_when_every_evaluation_of_a_study_failed(tmp_path, capsys, monkeypatch):
+    # a fitness whose every run fails, in place of the models': the study runs, and finds nothing
+    import gega
+
+    run = gega.run
+    monkeypatch.setattr(gega, "run", lambda ga, fitness, **kwargs: run(ga, _fails, **kwargs))
+    out = tmp_path / "failing"
+    assert cli.main(["optimise", "--preset", "smoke", "--output", str(out), "--algos", "AC", "--verbose", "0"]) == 1
+    assert "failed: AC/0: every evaluation failed" in capsys.readouterr().err
 
 
 def test_a_folder_of_another_experiment_is_refused(tmp_path, capsys):
@@ -237,25 +295,23 @@ def test_the_committed_results_make_the_committed_tables(tmp_path, folder):
         assert (copy / "report" / name).read_text() == (source / "report" / name).read_text(), name
 
 
-def test_a_failing_run_is_recorded_and_the_others_go_on(tmp_path, capsys):
+def test_a_failing_run_is_recorded_and_the_others_go_on(tmp_path, capsys, monkeypatch):
+    import sb3_tocla.experiments.learn
+
+    learning_run = sb3_tocla.experiments.learn.learning_run
+
+    def fails_with_seed_0(algo, kwargs, seed, *args):
+        if seed == 0:
+            raise ValueError("run 0 fails")
+        return learning_run(algo, kwargs, seed, *args)
+
+    monkeypatch.setattr(sb3_tocla.experiments.learn, "learning_run", fails_with_seed_0)
     out = tmp_path / "failing"
-    # gamma out of range: every model's constructor raises, in its own run
-    argv = [
-        "learn",
-        "--preset",
-        "smoke",
-        "--output",
-        str(out),
-        "--algos",
-        "AC",
-        "--kwargs",
-        '{"gamma": 2.0}',
-        "--verbose",
-        "0",
-    ]
+    argv = ["learn", "--preset", "smoke", "--output", str(out), "--algos", "AC", "--verbose", "0"]
     assert cli.main(argv) == 1
     err = capsys.readouterr().err
-    assert "failed: AC/0: ValueError" in err and "failed: AC/1: ValueError" in err
-    assert "gamma" in learn_run_path(out, "AC", 0).with_name("run_00.error.txt").read_text()
+    assert "failed: AC/0: ValueError: run 0 fails" in err and "AC/1" not in err
+    assert "run 0 fails" in learn_run_path(out, "AC", 0).with_name("run_00.error.txt").read_text()
+    assert learn_run_path(out, "AC", 1).exists()
     assert cli.main(["report", "--output", str(out)]) == 1
     assert "AC learning run 0: failed (ValueError" in capsys.readouterr().err

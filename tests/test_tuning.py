@@ -8,7 +8,6 @@ from dataclasses import asdict
 import gymnasium as gym
 import numpy as np
 import pytest
-from conftest import MoveToTarget
 from stable_baselines3 import PPO
 
 import gega
@@ -19,12 +18,9 @@ from sb3_tocla.tuning import sb3_fitness as sb3_fitness_module
 from sb3_tocla.tuning.cli import main
 from sb3_tocla.tuning.episodes import NO_TIME_LIMIT_STEPS, episode_budget
 
-ENV_ID = "TuningMoveToTarget-v0"
+# "module:id": gymnasium imports conftest first, which registers the id, in the worker processes too
+ENV_ID = "conftest:TuningMoveToTarget-v0"
 TINY_NET = dict(net_arch=[16, 16])
-
-# in this process only: spawned workers do not import this module (the subprocess test uses Pendulum-v1)
-if ENV_ID not in gym.registry:
-    gym.register(ENV_ID, entry_point=MoveToTarget)
 
 
 # ---- Equ. 16 -------------------------------------------------------------------------------------
@@ -231,8 +227,9 @@ def test_study_on_sb3_ppo():
 
 
 def _cli_args(output):
+    # a built-in env: the study's runs go to spawned worker processes, which do not see ENV_ID
     return [
-        "--algo", "tocla", "--env", ENV_ID, "--output", str(output), "--population", "2", "--tournament", "2",
+        "--algo", "tocla", "--env", "Pendulum-v1", "--output", str(output), "--population", "2", "--tournament", "2",
         "--generations", "2", "--episodes", "2", "--repeats", "1", "--verbose", "0",
         "--fixed-kwargs", json.dumps(dict(policy_kwargs=TINY_NET)),
     ]  # fmt: skip
@@ -274,22 +271,82 @@ def test_cli_refuses_to_mix_studies(tmp_path, capsys):
     assert "other settings" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize(
-    "extra, match",
-    [
-        (["--episodes", "0"], "episodes"),
-        (["--repeats", "0"], "repeats"),
-        (["--population", "1"], "population_size"),
-        (["--workers", "0"], "workers"),
-        (["--fixed-kwargs", "[1]"], "JSON object"),
-        (["--algo", "DQN"], "invalid choice"),
-    ],
-)
-def test_cli_bad_arguments(tmp_path, capsys, extra, match):
+def _no_study(*args, **kwargs):
+    raise AssertionError("the study started")
+
+
+def _case_id(extra):
+    # e.g. "threshold=nan"
+    return "=".join(extra[0].lstrip("-").split("=") + extra[1:2])
+
+
+# every option of the command, with values it refuses before any work: (extra arguments, what the message says)
+TUNE_REFUSALS = [
+    (["--algo", "DQN"], "argument --algo: invalid choice: 'DQN'"),
+    (["--env", "NoSuchEnv-v0"], "argument --env: must be a registered gymnasium environment id, got 'NoSuchEnv-v0'"),
+    (["--env", ""], "argument --env: must be a registered gymnasium environment id, got ''"),
+    (["--output", "{file}"], "argument --output: must be a folder (existing or new)"),
+    (["--workers", "0"], "argument --workers: must be an integer >= 1, got '0'"),
+    (["--workers", "two"], "argument --workers: must be an integer >= 1, got 'two'"),
+    (["--resume"], "argument --resume: {output} holds no study to resume"),
+    (["--seed", "-1"], "argument --seed: must be an integer >= 0, got '-1'"),
+    (["--population", "1"], "argument --population: must be >= 2 and >= --tournament (2), got 1"),
+    (["--population", "3", "--tournament", "4"], "argument --population: must be >= 2 and >= --tournament (4), got 3"),
+    (["--generations", "0"], "argument --generations: must be an integer >= 1, got '0'"),
+    (["--tournament", "0"], "argument --tournament: must be an integer >= 1, got '0'"),
+    (["--threshold", "nan"], "argument --threshold: must be a finite number, got 'nan'"),
+    (["--threshold=-inf"], "argument --threshold: must be a finite number, got '-inf'"),
+    (["--termination-generations", "-1"], "argument --termination-generations: must be an integer >= 0, got '-1'"),
+    (["--batch", "0"], "argument --batch: must be an integer >= 1, got '0'"),
+    (["--episodes", "0"], "argument --episodes: must be an integer >= 1, got '0'"),
+    (["--repeats", "-2"], "argument --repeats: must be an integer >= 1, got '-2'"),
+    (["--best", "inf"], "argument --best: must be a finite number, got 'inf'"),
+    (["--fixed-kwargs", "{"], "argument --fixed-kwargs: must be a JSON object, got '{', which is not valid JSON"),
+    (["--fixed-kwargs", "[1]"], "argument --fixed-kwargs: must be a JSON object ({...}), got '[1]'"),
+    (["--fixed-kwargs", '{"seed": 1}'], "argument --fixed-kwargs: must not set ['seed']"),
+    (["--fixed-kwargs", '{"gamma": 7}'], "--fixed-kwargs make no model that runs: ValueError: gamma must be a number in"),
+    (["--env-kwargs", "3"], "argument --env-kwargs: must be a JSON object ({...}), got '3'"),
+    (["--env-kwargs", '{"g": 9.8, "no_such": 1}'], "--fixed-kwargs make no model that runs: TypeError:"),
+    (["--verbose", "2"], "argument --verbose: invalid choice: 2"),
+]  # --no-prune is a flag: it takes no value
+
+
+@pytest.mark.parametrize("extra, message", TUNE_REFUSALS, ids=[_case_id(e) for e, _ in TUNE_REFUSALS])
+def test_cli_refuses_a_bad_value_of_every_option_before_any_work(tmp_path, capsys, monkeypatch, extra, message):
+    monkeypatch.setattr(gega, "run", _no_study)
+    output, file = tmp_path / "study", tmp_path / "a_file"
+    file.write_text("")
+    extra = [str(file) if e == "{file}" else e for e in extra]
     with pytest.raises(SystemExit) as exit_info:
-        main([*_cli_args(tmp_path / "study"), *extra])
+        main([*_cli_args(output), *extra])
     assert exit_info.value.code == 2
-    assert match in capsys.readouterr().err
+    assert message.replace("{output}", str(output)) in capsys.readouterr().err
+    assert not output.exists()  # nothing written
+
+
+def test_cli_stops_with_the_model_error_before_the_study(tmp_path, capsys):
+    # a model that cannot be made fails the command before any run, with the model's own error
+    output = tmp_path / "study"
+    with pytest.raises(SystemExit) as exit_info:
+        main([*_cli_args(output), "--fixed-kwargs", '{"gamma": 7}'])
+    assert exit_info.value.code == 2
+    assert "ValueError: gamma must be a number in [0.0, 1.0], got 7" in capsys.readouterr().err
+    assert not (output / "checkpoint.jsonl").exists()
+
+
+def _fails(genome):
+    raise ValueError("this genome's run fails")
+
+
+def test_cli_exits_1_when_every_evaluation_failed(tmp_path, capsys, monkeypatch):
+    # a fitness whose every run fails, in place of the model's: the study runs, and finds nothing
+    run = gega.run
+    monkeypatch.setattr(gega, "run", lambda ga, fitness, **kwargs: run(ga, _fails, **kwargs))
+    assert main(_cli_args(tmp_path / "study")) == 1
+    captured = capsys.readouterr()
+    assert "4 of 4 evaluations failed; the first: ValueError: this genome's run fails" in captured.err
+    assert "every evaluation failed" in captured.err
+    assert "best genome" not in captured.out
 
 
 # ---- bad input -----------------------------------------------------------------------------------

@@ -226,7 +226,7 @@ def test_comparison_runs_reports_and_resumes(tmp_path, capsys):
     assert "2 runs already finished" in capsys.readouterr().out
     # other settings in the same folder are refused, by name
     with pytest.raises(SystemExit, match="steps=1500"):
-        comparison.main([*args[:7], "--steps", "2000"])
+        comparison.main([*args[:7], "--steps", "2000", "--eval-freq", "500"])
 
 
 def test_comparison_records_a_failing_run(tmp_path):
@@ -274,3 +274,50 @@ def test_docs_show_the_committed_comparison_table():
     table = (root / "results" / "comparison" / "comparison.md").read_text().splitlines()
     page = (root / "docs" / "comparison.md").read_text().splitlines()
     assert table and all(line in page for line in table), "docs/comparison.md does not show results/comparison/comparison.md"
+
+
+def _no_work(*args, **kwargs):
+    raise AssertionError("the work started")
+
+
+# every option, with values it refuses before any work: (extra arguments, what the message says)
+COMPARISON_REFUSALS = [
+    (["--output", "{file}"], "argument --output: must be a folder (existing or new)"),
+    (["--algos", "dqn"], "argument --algos: invalid choice: 'dqn'"),
+    (["--algos", "tocla", "a2c", "tocla"], "argument --algos: each algorithm once, got tocla more than once"),
+    (["--seeds", "0"], "argument --seeds: must be an integer >= 1, got '0'"),
+    (["--env", "NoSuchEnv-v0"], "argument --env: must be a registered gymnasium environment id, got 'NoSuchEnv-v0'"),
+    (["--env", "CartPole-v1"], "argument --env: no hyper-parameters for CartPole-v1 of tocla"),
+    # the Zoo's own files have a default entry, which its train takes for an env of their own
+    (["--algos", "ppo", "tocla", "--env", "CartPole-v1"], "argument --env: no hyper-parameters for CartPole-v1 of tocla (in"),
+    (["--steps", "-5"], "argument --steps: must be an integer >= 1, got '-5'"),
+    (["--eval-freq", "0"], "argument --eval-freq: must be an integer >= 1, got '0'"),
+    (["--eval-freq", "3000"], "argument --eval-freq: must be <= --steps (2000), got 3000"),
+    (["--eval-episodes", "0"], "argument --eval-episodes: must be an integer >= 1, got '0'"),
+    (["--workers", "0"], "argument --workers: must be an integer >= 1, got '0'"),
+    (["--budgets", "1000", "0"], "argument --budgets: must be an integer >= 1, got '0'"),
+    (["--budgets", "5000"], "argument --budgets: each must be <= the steps of every run (2000), got [5000]"),
+    (["--solved-return", "nan"], "argument --solved-return: must be a finite number, got 'nan'"),
+    (["--env", "Pendulum-v1"], "argument --solved-return: is needed, since Pendulum-v1 has no reward_threshold"),
+    (["--report-only"], "no comparison in"),
+]
+
+
+@pytest.mark.parametrize(
+    "extra, message", COMPARISON_REFUSALS, ids=["-".join(e).replace("--", "") for e, _ in COMPARISON_REFUSALS]
+)
+def test_comparison_refuses_a_bad_value_of_every_option_before_any_work(tmp_path, capsys, monkeypatch, extra, message):
+    monkeypatch.setattr(comparison, "run_all", _no_work)
+    monkeypatch.setattr(comparison, "report", _no_work)
+    output, file = tmp_path / "cmp", tmp_path / "a_file"
+    file.write_text("")
+    extra = [str(file) if e == "{file}" else e for e in extra]
+    args = ["--output", str(output), "--algos", "tocla", "--seeds", "1", "--steps", "2000", "--eval-freq", "1000"]
+    with pytest.raises(SystemExit) as exit_info:
+        comparison.main([*args, *extra])
+    code = exit_info.value.code
+    # argparse's refusals exit with status 2 and print; the others exit with their message
+    assert code == 2 or (isinstance(code, str) and message in code)
+    if code == 2:
+        assert message in capsys.readouterr().err
+    assert not output.exists()  # nothing written

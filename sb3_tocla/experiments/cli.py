@@ -8,7 +8,10 @@
 ``optimise`` runs GEGA over each algorithm's paper search space, ``learn`` the learning runs with
 Table III's values (or the values ``optimise`` selected), ``report`` makes Tables III-V (Markdown)
 and Fig. 3-9 (PNG) from what the other two wrote. Every command can be run again: what has
-finished is kept and skipped, what was cut short goes on. docs/reproduction.md has the details.
+finished is kept and skipped, what was cut short goes on. Ctrl-C stops a command at once (exit
+status 130) and keeps what finished. Before any run, ``optimise`` and ``learn`` make one model of
+each algorithm and learn one step, so that arguments that make no model that runs stop them with
+the model's own error. docs/reproduction.md has the details.
 """
 
 from __future__ import annotations
@@ -16,18 +19,20 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import Executor
 from pathlib import Path
 from typing import Any
 
 from sb3_tocla.experiments.layout import ExperimentMismatchError, check_experiment, write_json_atomic
-from sb3_tocla.experiments.presets import PRESETS, VARIANTS, get_preset, variant_kwargs
+from sb3_tocla.experiments.presets import PRESETS, VARIANTS, Preset, get_preset, variant_kwargs
 from sb3_tocla.experiments.summary import AVERAGES
 from sb3_tocla.registry import ALGORITHMS
-from sb3_tocla.tuning.cli import json_object
+from sb3_tocla.tuning.commands import directory, finite_float, interrupted, json_object, non_negative_int, positive_int
 
 __all__ = ["build_parser", "main"]
+
+_CTRL_C = "Ctrl-C stops {what} at once (exit status 130), keeping what finished; the same command goes on from there."
 
 
 def _algo(text: str) -> str:
@@ -42,11 +47,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="sb3-tocla-experiments",
         description="The TOCLA paper's experiments: optimise (GEGA), learn (learning runs), report (tables and figures).",
+        epilog=_CTRL_C.format(what="a command"),
     )
     commands = parser.add_subparsers(dest="command", required=True, metavar="{optimise,learn,report}")
 
     def common(sub: argparse.ArgumentParser, running: bool) -> None:
-        sub.add_argument("--output", required=True, type=Path, help="the experiment's folder")
+        sub.add_argument("--output", required=True, type=directory, help="the experiment's folder")
         if not running:
             return
         presets = ", ".join(f"{p.name}: {p.description}" for p in PRESETS.values())
@@ -60,18 +66,26 @@ def build_parser() -> argparse.ArgumentParser:
             "episode-end replay actor for CACLA and TOCLA, replay critic for CACLA)",
         )
         sub.add_argument("--kwargs", type=json_object, default={}, help="more constructor arguments of every model, as JSON")
-        sub.add_argument("--seed", type=int, default=0, help="the seed of run 0 (run i uses seed + i)")
-        sub.add_argument("--workers", type=int, default=1, help="parallel worker processes (1: this process)")
+        sub.add_argument("--seed", type=non_negative_int, default=0, help="the seed of run 0 (run i uses seed + i)")
+        sub.add_argument("--workers", type=positive_int, default=1, help="parallel worker processes (1: this process)")
         sub.add_argument(
             "--dask-scheduler", default=None, metavar="ADDRESS", help="run on this Dask cluster instead of --workers"
         )
-        sub.add_argument("--verbose", type=int, default=1, help="0 silent, 1 progress bars and summaries")
+        sub.add_argument("--verbose", type=int, choices=[0, 1], default=1, help="0 silent, 1 progress bars and summaries")
 
-    optimise = commands.add_parser("optimise", help="GEGA over each algorithm's paper search space (Tables III, IV; Fig. 3-7)")
+    optimise = commands.add_parser(
+        "optimise",
+        help="GEGA over each algorithm's paper search space (Tables III, IV; Fig. 3-7)",
+        epilog=_CTRL_C.format(what="every study"),
+    )
     common(optimise, running=True)
     optimise.add_argument("--no-prune", action="store_true", help="run every learning run to its end (same result, slower)")
 
-    learn = commands.add_parser("learn", help="the learning runs of the performance experiment (Table V; Fig. 8, 9)")
+    learn = commands.add_parser(
+        "learn",
+        help="the learning runs of the performance experiment (Table V; Fig. 8, 9)",
+        epilog=_CTRL_C.format(what="every learning run"),
+    )
     common(learn, running=True)
     learn.add_argument(
         "--values",
@@ -89,7 +103,10 @@ def build_parser() -> argparse.ArgumentParser:
     report = commands.add_parser("report", help="Tables III-V (Markdown) and Fig. 3-9 (PNG) from the folder's data")
     common(report, running=False)
     report.add_argument(
-        "--solved-return", type=float, default=80.0, help="Fig. 9: a run solved if its last 10 episodes average above this"
+        "--solved-return",
+        type=finite_float,
+        default=80.0,
+        help="Fig. 9: a run solved if its last 10 episodes average above this",
     )
     return parser
 
@@ -107,7 +124,10 @@ def _executor(args: argparse.Namespace, parser: argparse.ArgumentParser) -> tupl
         from distributed import Client
     except ImportError:
         parser.error("--dask-scheduler needs Dask's distributed package: pip install 'sb3-tocla[dask]'")
-    client = Client(args.dask_scheduler)
+    try:
+        client = Client(args.dask_scheduler)
+    except (OSError, ValueError, TypeError) as error:  # no scheduler there, or no address
+        parser.error(f"argument --dask-scheduler: cannot connect to {args.dask_scheduler!r}: {error}")
     return client.get_executor(), client
 
 
@@ -120,10 +140,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     Run one subcommand.
 
     :param argv: the arguments (None: ``sys.argv[1:]``)
-    :return: the exit status: 0, or 1 when some runs failed or data is missing
+    :return: the exit status: 0; 1 when some runs failed or data is missing; 130 on Ctrl-C
     """
     parser = build_parser()
     args = parser.parse_args(argv)
+    try:
+        return _command(parser, args)
+    except KeyboardInterrupt:
+        return interrupted(parser.prog, f"what finished is kept in {args.output}; run the same command again to go on")
+
+
+def _command(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     output: Path = args.output
     if args.command == "report":
         from sb3_tocla.experiments.report import make_report
@@ -136,31 +163,58 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"report: {len(report['files'])} files in {output / 'report'} ({len(report['missing'])} items missing)")
         return 1 if report["missing"] else 0
 
-    if args.workers < 1:
-        parser.error(f"--workers must be >= 1, got {args.workers}")
+    twice = sorted({a for a in args.algos if args.algos.count(a) > 1})
+    if twice:
+        parser.error(f"argument --algos: each algorithm once, got {', '.join(twice)} more than once")
     preset = get_preset(args.preset)
+    # every refusal comes before anything is written to the folder
     try:
-        check_experiment(output, _identity(args), create=True)
+        check_experiment(output, _identity(args), create=False)
     except ExperimentMismatchError as error:
         parser.error(str(error))
+    if args.command == "optimise":
+        from sb3_tocla.experiments.optimise import check_model
+
+        kwargs, settings = _model_kwargs(args), None
+        _check_models(parser, args, lambda algo: check_model(algo, preset, kwargs[algo]))
+    else:
+        from sb3_tocla.experiments.learn import check_learning_run
+
+        kwargs, settings = _learn_settings(args, parser, preset)
+        _check_models(
+            parser, args, lambda algo: check_learning_run(algo, kwargs[algo], args.seed, preset.env_id, preset.env_kwargs)
+        )
     executor, client = _executor(args, parser)
+    check_experiment(output, _identity(args), create=True)
+    if settings is not None:
+        write_json_atomic(output / "learn" / "settings.json", settings)
     try:
-        if args.command == "optimise":
-            return _optimise(args, preset, executor)
-        return _learn(args, parser, preset, executor)
+        return (_optimise if args.command == "optimise" else _learn)(args, preset, kwargs, executor)
     finally:
         if client is not None:
             client.close()
 
 
-def _optimise(args: argparse.Namespace, preset, executor: Executor | None) -> int:
+def _check_models(parser: argparse.ArgumentParser, args: argparse.Namespace, check: Callable[[str], None]) -> None:
+    # one model of each algorithm, one step: a mistake in the arguments fails here with the model's
+    # error, not in every run
+    for algo in args.algos:
+        try:
+            check(algo)
+        except Exception as error:  # any error of the env or the model is one of the arguments that made them
+            parser.error(
+                f"--kwargs and --variant {args.variant} make no {algo} model that runs: {type(error).__name__}: {error}"
+            )
+
+
+def _optimise(args: argparse.Namespace, preset: Preset, kwargs: dict[str, dict[str, Any]], executor: Executor | None) -> int:
     from sb3_tocla.experiments.optimise import run_optimisation
 
     summary = run_optimisation(
         args.output,
         args.algos,
         preset,
-        _model_kwargs(args),
+        kwargs,
         seed=args.seed,
         workers=args.workers,
         executor=executor,
@@ -172,11 +226,16 @@ def _optimise(args: argparse.Namespace, preset, executor: Executor | None) -> in
         f"optimise: {summary['done']} runs finished now, {summary['skipped']} already done, "
         f"in {summary['seconds'] / 60:.1f} min; best fitness (mean ± std over runs): {best}"
     )
-    return 0
+    for run in summary["failed"]:
+        print(f"failed: {run}: every evaluation failed (see its result.json)", file=sys.stderr)
+    return 1 if summary["failed"] else 0
 
 
-def _learn(args: argparse.Namespace, parser: argparse.ArgumentParser, preset, executor: Executor | None) -> int:
-    from sb3_tocla.experiments.learn import hyperparameters, run_learning
+def _learn_settings(
+    args: argparse.Namespace, parser: argparse.ArgumentParser, preset: Preset
+) -> tuple[dict[str, dict[str, Any]], dict[str, Any]]:
+    # the constructor arguments of each algorithm's learning runs, and learn/settings.json with them
+    from sb3_tocla.experiments.learn import hyperparameters
 
     try:
         values = {a: hyperparameters(args.output, a, args.values, args.average, preset.optimisation_runs) for a in args.algos}
@@ -193,7 +252,12 @@ def _learn(args: argparse.Namespace, parser: argparse.ArgumentParser, preset, ex
                 f"choose another --output, or the same --values and --average"
             )
         settings[algo] = mine
-    write_json_atomic(settings_path, settings)
+    return kwargs, settings
+
+
+def _learn(args: argparse.Namespace, preset: Preset, kwargs: dict[str, dict[str, Any]], executor: Executor | None) -> int:
+    from sb3_tocla.experiments.learn import run_learning
+
     summary = run_learning(
         args.output,
         args.algos,

@@ -8,7 +8,7 @@ import math
 import os
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import Executor, ProcessPoolExecutor, wait
+from concurrent.futures import Executor, Future, ProcessPoolExecutor, wait
 from pathlib import Path
 from typing import Any
 
@@ -17,9 +17,10 @@ import numpy as np
 from sb3_tocla import registry
 from sb3_tocla.experiments.layout import learn_run_path, optimise_run_dir, write_json_atomic
 from sb3_tocla.experiments.summary import select_hyperparameters
-from sb3_tocla.tuning.episodes import train_for_episodes
+from sb3_tocla.tuning.commands import ignore_sigint, terminate_pool
+from sb3_tocla.tuning.episodes import check_run, train_for_episodes
 
-__all__ = ["VALUE_SOURCES", "hyperparameters", "learning_run", "read_learning_run", "run_learning"]
+__all__ = ["VALUE_SOURCES", "check_learning_run", "hyperparameters", "learning_run", "read_learning_run", "run_learning"]
 
 #: where the learning runs' hyper-parameters come from
 VALUE_SOURCES = ("paper", "optimised")
@@ -82,6 +83,21 @@ def learning_run(
     return dict(returns=run.returns, lengths=run.lengths, wall_times=[round(t, 3) for t in run.wall_times])
 
 
+def check_learning_run(algo: str, kwargs: dict[str, Any], seed: int, env_id: str, env_kwargs: dict[str, Any]) -> None:
+    """
+    Make the model of a learning run and learn one step (:func:`~sb3_tocla.tuning.episodes.check_run`),
+    so that arguments that make no model that runs stop the experiment with the model's error before any run.
+
+    :param algo: one of :data:`sb3_tocla.registry.ALGORITHMS`
+    :param kwargs: constructor arguments (hyper-parameters and variant)
+    :param seed: the seed of the model and the env
+    :param env_id: the gymnasium environment
+    :param env_kwargs: keyword arguments of ``gymnasium.make``
+    :raises Exception: whatever the env or the model raises
+    """
+    check_run(registry.ALGORITHMS[algo].algorithm_class, env_id, kwargs, seed, env_kwargs)
+
+
 def _write_run(path: Path, run: dict[str, list[float]]) -> None:
     text = io.StringIO()
     writer = csv.writer(text, lineterminator="\n")
@@ -129,7 +145,9 @@ def run_learning(
     The learning runs of every algorithm, written one CSV per finished run; runs already written are skipped.
 
     Run k of every algorithm has seed ``seed + k``: the algorithms are compared on the same seeds.
-    A run that fails is recorded next to its CSV (``run_<k>.error.txt``) and the others go on.
+    A run that fails is recorded next to its CSV (``run_<k>.error.txt``) and the others go on. On
+    Ctrl-C (KeyboardInterrupt) the runs cut short are dropped, the workers of the pool made here are
+    killed, the tasks given to an ``executor`` are cancelled, and the KeyboardInterrupt is raised again.
 
     :param output: the experiment's folder
     :param algos: the algorithms
@@ -151,7 +169,8 @@ def run_learning(
     failed: dict[str, str] = {}
     bar = _bar(len(todo), "learning runs", verbose)
     own_pool = executor is None and workers > 1 and len(todo) > 1
-    pool = ProcessPoolExecutor(workers) if own_pool else executor
+    # its workers leave Ctrl-C to this process, which kills them
+    pool = ProcessPoolExecutor(workers, initializer=ignore_sigint) if own_pool else executor
 
     def finish(algo: str, run: int, get_result: Callable[[], dict[str, list[float]]]) -> None:
         # get_result runs the learning run here, or collects it from its future
@@ -170,25 +189,32 @@ def run_learning(
         if bar is not None:
             bar.update(1)
 
+    futures: dict[Future, tuple[str, int]] = {}
     try:
         if pool is None:
             for algo, run in todo:
                 finish(algo, run, lambda a=algo, r=run: learning_run(a, kwargs[a], seed + r, episodes, env_id, env_kwargs))
         else:
-            futures = {
-                pool.submit(learning_run, algo, kwargs[algo], seed + run, episodes, env_id, env_kwargs): (algo, run)
-                for algo, run in todo
-            }
+            for algo, run in todo:
+                futures[pool.submit(learning_run, algo, kwargs[algo], seed + run, episodes, env_id, env_kwargs)] = (algo, run)
             pending = set(futures)
             while pending:
                 finished, pending = wait(pending, return_when="FIRST_COMPLETED")
                 for future in finished:
                     finish(*futures[future], future.result)
+    except BaseException:
+        # Ctrl-C or an error here: what runs is cut short, not waited for
+        if own_pool:
+            terminate_pool(pool)  # type: ignore[arg-type]
+        for future in futures:
+            future.cancel()
+        raise
+    else:
+        if own_pool:
+            pool.shutdown()  # type: ignore[union-attr]
     finally:
         if bar is not None:
             bar.close()
-        if own_pool:
-            pool.shutdown(cancel_futures=True)  # type: ignore[union-attr]
 
     last_10 = {}
     for algo in algos:

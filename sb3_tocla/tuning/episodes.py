@@ -18,7 +18,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.monitor import Monitor
 
-__all__ = ["NO_TIME_LIMIT_STEPS", "EpisodeRun", "episode_budget", "train_for_episodes"]
+__all__ = ["NO_TIME_LIMIT_STEPS", "EpisodeRun", "check_run", "episode_budget", "train_for_episodes"]
 
 #: the steps of a run whose env has no time limit: far more than any run takes, the episode count stops it
 NO_TIME_LIMIT_STEPS = 10**9
@@ -85,6 +85,37 @@ class _EpisodeCount(BaseCallback):
         return True
 
 
+def _model(algorithm_class: type[BaseAlgorithm], env: gym.Env, kwargs: dict[str, Any], seed: int) -> BaseAlgorithm:
+    return algorithm_class("MlpPolicy", env, seed=seed, **{"device": "cpu", **kwargs})
+
+
+def check_run(
+    algorithm_class: type[BaseAlgorithm],
+    env_id: str,
+    kwargs: dict[str, Any],
+    seed: int = 0,
+    env_kwargs: dict[str, Any] | None = None,
+) -> None:
+    """
+    Make the env and the model of a learning run as :func:`train_for_episodes` does, and learn one
+    step (a rollout, for an algorithm that collects one before it stops): a check, before a study
+    or an experiment starts, that its arguments make a model that runs, so that a mistake in them
+    stops it with the model's own error instead of failing every one of its runs.
+
+    :param algorithm_class: an SB3 algorithm class (ours or SB3's own)
+    :param env_id: the gymnasium environment
+    :param kwargs: constructor arguments of the model
+    :param seed: the seed of the model and the env
+    :param env_kwargs: keyword arguments of ``gymnasium.make``
+    :raises Exception: whatever the env or the model raises
+    """
+    env = Monitor(gym.make(env_id, **(env_kwargs or {})))
+    try:
+        _model(algorithm_class, env, kwargs, seed).learn(total_timesteps=1)
+    finally:
+        env.close()
+
+
 def train_for_episodes(
     algorithm_class: type[BaseAlgorithm],
     env_id: str,
@@ -115,7 +146,7 @@ def train_for_episodes(
     th.set_num_threads(1)
     env = Monitor(gym.make(env_id, **(env_kwargs or {})))
     try:
-        model = algorithm_class("MlpPolicy", env, seed=seed, **{"device": "cpu", **kwargs})
+        model = _model(algorithm_class, env, kwargs, seed)
         start = time.time() - env.t_start  # Monitor's episode times count from its creation
         counter = _EpisodeCount(env, episodes, stop_early)
         model.learn(total_timesteps=episode_budget(env, episodes), callback=counter)

@@ -11,10 +11,10 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 
 import gega
 from sb3_tocla import registry
-from sb3_tocla.tuning.episodes import train_for_episodes
+from sb3_tocla.tuning.episodes import check_run, train_for_episodes
 from sb3_tocla.tuning.fitness import area_lower_bound, area_to_best
 
-__all__ = ["ALGORITHMS", "SB3_ALGORITHMS", "SB3Fitness"]
+__all__ = ["ALGORITHMS", "RESERVED_KWARGS", "SB3_ALGORITHMS", "SB3Fitness"]
 
 #: the algorithms of Stable-Baselines3 itself that a fitness takes by name
 SB3_ALGORITHMS = ("PPO", "A2C", "SAC", "TD3", "DDPG")
@@ -25,8 +25,8 @@ ALGORITHMS: dict[str, str] = {
     **dict.fromkeys(SB3_ALGORITHMS, "stable_baselines3"),
 }
 
-# set by run() itself: neither the fixed arguments nor the genome may give them
-_RESERVED = ("policy", "env", "seed", "verbose")
+#: the constructor arguments :meth:`SB3Fitness.run` sets itself: neither the fixed arguments nor the genome may give them
+RESERVED_KWARGS = ("policy", "env", "seed", "verbose")
 
 
 def _algorithm_name(algo: str) -> str:
@@ -82,7 +82,7 @@ class SB3Fitness:
         if not isinstance(env_id, str) or not env_id:
             raise ValueError(f"env_id must be a gymnasium environment id, got {env_id!r}")
         fixed_kwargs = dict(fixed_kwargs or {})
-        reserved = sorted(set(fixed_kwargs) & set(_RESERVED))
+        reserved = sorted(set(fixed_kwargs) & set(RESERVED_KWARGS))
         if reserved:
             raise ValueError(f"fixed_kwargs must not set {reserved}: SB3Fitness.run sets them itself")
         if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
@@ -121,14 +121,11 @@ class SB3Fitness:
             ``episodes`` returns) when it stopped early
         :raises gega.PruningError: with ``stop_at``, when an episode's return exceeds ``best``
         """
-        clashes = sorted(set(genome) & (set(self.fixed_kwargs) | set(_RESERVED)))
-        if clashes:
-            raise ValueError(f"the genome sets {clashes}, which fixed_kwargs or SB3Fitness.run already set")
         stop_early = None if stop_at is None else functools.partial(self._settled, stop_at)
         run = train_for_episodes(
             self.algorithm_class,
             self.env_id,
-            {"verbose": 0, **self.fixed_kwargs, **genome},
+            self._kwargs(genome),
             seed,
             self.episodes,
             self.env_kwargs,
@@ -141,6 +138,23 @@ class SB3Fitness:
             )
         result = dict(returns=run.returns, steps=run.steps)
         return gega.Pruned(result) if run.stopped_early else result
+
+    def _kwargs(self, genome: dict[str, float]) -> dict[str, Any]:
+        # the constructor arguments of a genome's models
+        clashes = sorted(set(genome) & (set(self.fixed_kwargs) | set(RESERVED_KWARGS)))
+        if clashes:
+            raise ValueError(f"the genome sets {clashes}, which fixed_kwargs or SB3Fitness.run already set")
+        return {"verbose": 0, **self.fixed_kwargs, **genome}
+
+    def check(self, genome: dict[str, float]) -> None:
+        """
+        Make one of the genome's models and learn one step (:func:`~sb3_tocla.tuning.episodes.check_run`):
+        a check, before a study, that the algorithm, the env and the fixed arguments make a model that runs.
+
+        :param genome: a genome of the study (e.g. :func:`~sb3_tocla.tuning.search_spaces.middle_genome`)
+        :raises Exception: whatever the env or the model raises
+        """
+        check_run(self.algorithm_class, self.env_id, self._kwargs(genome), env_kwargs=self.env_kwargs)
 
     def _settled(self, stop_at: float, returns: list[float]) -> bool:
         # whether a run's episodes so far settle its outcome: a bound >= stop_at, or a return above B

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
+
 from gega import Gene
 from sb3_tocla import registry
 from sb3_tocla.registry import LEARNING_RATE_RANGE
 from sb3_tocla.tuning.sb3_fitness import ALGORITHMS
 
-__all__ = ["paper_genes"]
+__all__ = ["middle_genome", "paper_genes"]
 
 
 def paper_genes(algo_name: str, tolerance: float = 1e-6, mutation_probability: float = 0.5) -> list[Gene]:
@@ -31,3 +34,14 @@ def paper_genes(algo_name: str, tolerance: float = 1e-6, mutation_probability: f
     else:
         space = (registry.GeneRange("learning_rate", *LEARNING_RATE_RANGE, "log"),)
     return [Gene(gene.name, gene.low, gene.high, gene.mutation, mutation_probability, tolerance) for gene in space]
+
+
+def middle_genome(genes: Sequence[Gene]) -> dict[str, float]:
+    """
+    The genome in the middle of every gene's bounds: the geometric middle for a log gene, the
+    arithmetic one otherwise. A genome any study of these genes may breed, to check a fitness with.
+
+    :param genes: the genes
+    :return: gene name -> value
+    """
+    return {g.name: math.sqrt(g.low * g.high) if g.mutation == "log" else (g.low + g.high) / 2 for g in genes}

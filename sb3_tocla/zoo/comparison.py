@@ -7,8 +7,11 @@ one budget of environment steps and over the same seeds.
 pair as its own ``python -m sb3_tocla.zoo train`` process, ``--workers`` at a time, then writes the
 report: ``comparison.md`` (the table), ``comparison.png`` (the curves) and ``summary.json``.
 Finished runs are skipped, so the same command resumes after a stop; ``--report-only`` only
-reports. A run is finished when its ``run.json`` exists; a run that fails leaves ``<algo>.error.txt``
-and the others go on.
+reports. A run is finished when its ``run.json`` exists, which is written (atomically) once its
+process has ended with status 0; a run that fails leaves ``<algo>.error.txt`` and the others go on.
+Ctrl-C kills every run's process at once (their sessions are their own: the Zoo would save a model
+cut short and end with status 0 on a Ctrl-C of its own), records nothing of the runs cut short
+(their folders are removed when they run again) and exits with status 130.
 
 Layout of the output folder::
 
@@ -37,10 +40,11 @@ from typing import Any
 
 import numpy as np
 
-from sb3_tocla.zoo import ALGORITHMS
+from sb3_tocla.tuning.commands import ChildProcesses, directory, env_id, finite_float, interrupted, positive_int
+from sb3_tocla.zoo import ALGORITHMS, hyperparams_file
 from sb3_tocla.zoo.curves import WINDOW, merge_episodes, return_at, solve_step, training_curve
 
-__all__ = ["ALGOS", "load_run", "main", "report", "run_all"]
+__all__ = ["ALGOS", "build_parser", "load_run", "main", "report", "run_all"]
 
 #: every algorithm of the comparison by its Zoo name, ours (:data:`sb3_tocla.zoo.ALGORITHMS`) first
 ALGOS = (*ALGORITHMS, "sac", "td3", "ppo", "a2c")
@@ -80,8 +84,18 @@ def _command(settings: dict[str, Any], algo: str, seed: int, output: Path) -> li
     ]
 
 
-def _run_one(settings: dict[str, Any], algo: str, seed: int, output: Path) -> tuple[bool, float]:
-    # one Zoo training run in its own process; a stale folder of an unfinished run is removed first
+def _write_atomic(path: Path, text: str) -> None:
+    # a kill while writing leaves the old file or none, never half of one: run.json marks a run finished
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def _run_one(
+    settings: dict[str, Any], algo: str, seed: int, output: Path, children: ChildProcesses
+) -> tuple[bool | None, float]:
+    # one Zoo training run in its own process; a stale folder of an unfinished run is removed first.
+    # None: stopped (children.stop()), nothing recorded
     folder = _run_folder(output, seed, algo)
     if folder.exists():
         shutil.rmtree(folder)
@@ -93,14 +107,16 @@ def _run_one(settings: dict[str, Any], algo: str, seed: int, output: Path) -> tu
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
     start = time.perf_counter()
     with open(log, "w") as stream:
-        completed = subprocess.run(command, stdout=stream, stderr=subprocess.STDOUT, env=env, check=False)
+        returncode = children.run(command, stdout=stream, stderr=subprocess.STDOUT, env=env)
     wall_time = time.perf_counter() - start
-    if completed.returncode != 0:
+    if returncode is None:
+        return None, wall_time
+    if returncode != 0:
         tail = log.read_text().splitlines()[-40:]
-        error.write_text(f"exit status {completed.returncode}: {' '.join(command)}\n" + "\n".join(tail) + "\n")
+        error.write_text(f"exit status {returncode}: {' '.join(command)}\n" + "\n".join(tail) + "\n")
         return False, wall_time
     record = {"algo": algo, "seed": seed, **settings, "wall_time_s": wall_time, "command": command[1:]}
-    (folder / "run.json").write_text(json.dumps(record, indent=2) + "\n")
+    _write_atomic(folder / "run.json", json.dumps(record, indent=2) + "\n")
     return True, wall_time
 
 
@@ -114,7 +130,7 @@ def _check_settings(output: Path, settings: dict[str, Any]) -> None:
             raise SystemExit(f"{output} holds a comparison with other settings: {listed}; choose another --output")
     else:
         output.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(settings, indent=2) + "\n")
+        _write_atomic(path, json.dumps(settings, indent=2) + "\n")
 
 
 def run_all(
@@ -122,6 +138,9 @@ def run_all(
 ) -> int:
     """
     Train every (algorithm, seed) pair not yet finished, seed by seed, ``workers`` at a time.
+
+    On Ctrl-C (KeyboardInterrupt) the runs' processes are killed at once, no run starts, nothing is
+    recorded of the runs cut short, and the KeyboardInterrupt is raised again.
 
     :param output: the comparison's folder
     :param algos: the Zoo names of the algorithms
@@ -136,15 +155,22 @@ def run_all(
     if verbose and len(todo) < len(seeds) * len(algos):
         print(f"{len(seeds) * len(algos) - len(todo)} runs already finished in {output}: skipped")
     failed = 0
+    children = ChildProcesses()
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        futures = {pool.submit(_run_one, settings, algo, seed, output): (seed, algo) for seed, algo in todo}
-        for done, future in enumerate(as_completed(futures), start=1):
-            seed, algo = futures[future]
-            ok, wall_time = future.result()
-            failed += not ok
-            if verbose:
-                status = "done" if ok else f"FAILED (see {_run_folder(output, seed, algo).parent / (algo + '.error.txt')})"
-                print(f"[{done}/{len(todo)}] {algo} seed {seed}: {status} in {wall_time:.0f} s", flush=True)
+        try:
+            futures = {pool.submit(_run_one, settings, algo, seed, output, children): (seed, algo) for seed, algo in todo}
+            for done, future in enumerate(as_completed(futures), start=1):
+                seed, algo = futures[future]
+                ok, wall_time = future.result()
+                failed += not ok
+                if verbose:
+                    status = "done" if ok else f"FAILED (see {_run_folder(output, seed, algo).parent / (algo + '.error.txt')})"
+                    print(f"[{done}/{len(todo)}] {algo} seed {seed}: {status} in {wall_time:.0f} s", flush=True)
+        except BaseException:
+            # Ctrl-C (which reaches this thread alone) or an error: no run starts, those running are killed
+            pool.shutdown(wait=False, cancel_futures=True)
+            children.stop()
+            raise
     return failed
 
 
@@ -303,11 +329,49 @@ def _plot(path: Path, grid: np.ndarray, curves: dict[str, np.ndarray], env: str,
     plt.close(figure)
 
 
-def positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
+def _hyperparams_path(algo: str) -> Path:
+    # the hyper-parameter file the Zoo's train reads for an algorithm: ours, or the Zoo's own
+    if algo in ALGORITHMS:
+        return hyperparams_file(algo)
+    import rl_zoo3
+
+    return Path(rl_zoo3.__file__).parent / "hyperparams" / f"{algo}.yml"
+
+
+def _has_hyperparams(algo: str, env: str) -> bool:
+    # as the Zoo's train looks them up: the env's own entry, the Atari entry for an Atari env, or a default
+    import gymnasium as gym
+    import yaml
+
+    entries = yaml.safe_load(_hyperparams_path(algo).read_text()) or {}
+    atari = "atari" in entries and "AtariEnv" in str(gym.spec(env).entry_point)
+    return env in entries or "default" in entries or atari
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of :func:`main`."""
+    parser = argparse.ArgumentParser(
+        prog="python -m sb3_tocla.zoo.comparison",
+        description="Our algorithms against SB3's, each trained by the RL Baselines3 Zoo at one budget of steps.",
+        epilog="Ctrl-C stops every run at once (exit status 130): the runs that finished are kept, those cut short are "
+        "not, and the same command trains them again.",
+    )
+    parser.add_argument("--output", type=directory, required=True, help="the comparison's folder (resumed if it exists)")
+    parser.add_argument("--algos", nargs="+", choices=ALGOS, default=list(ALGOS), help="the algorithms (Zoo names)")
+    parser.add_argument("--seeds", type=positive_int, default=10, help="seeds 0 .. N-1")
+    parser.add_argument("--env", type=env_id, default="MountainCarContinuous-v0", help="gymnasium environment id")
+    parser.add_argument("--steps", type=positive_int, default=50_000, help="environment steps of every run")
+    parser.add_argument("--eval-freq", type=positive_int, default=10_000, help="steps between evaluations, <= --steps")
+    parser.add_argument("--eval-episodes", type=positive_int, default=5, help="episodes of each evaluation")
+    parser.add_argument("--workers", type=positive_int, default=1, help="runs at a time (one process each)")
+    parser.add_argument(
+        "--budgets", type=positive_int, nargs="+", help="the table's step budgets, <= --steps (default: 20000 and --steps)"
+    )
+    parser.add_argument(
+        "--solved-return", type=finite_float, help="the return that counts as solved (default: the env's threshold)"
+    )
+    parser.add_argument("--report-only", action="store_true", help="only write the report from the finished runs")
+    return parser
 
 
 def main(argv: Sequence[str] | None = None) -> None:
@@ -315,32 +379,45 @@ def main(argv: Sequence[str] | None = None) -> None:
     The command line: ``python -m sb3_tocla.zoo.comparison --output DIR [options]``.
 
     :param argv: the arguments (default: ``sys.argv[1:]``)
+    :raises SystemExit: 130 on Ctrl-C; with a message when runs failed or there is nothing to report
     """
-    parser = argparse.ArgumentParser(
-        prog="python -m sb3_tocla.zoo.comparison",
-        description="Our algorithms against SB3's, each trained by the RL Baselines3 Zoo at one budget of steps.",
-    )
-    parser.add_argument("--output", type=Path, required=True, help="the comparison's folder (resumed if it exists)")
-    parser.add_argument("--algos", nargs="+", choices=ALGOS, default=list(ALGOS), help="the algorithms (Zoo names)")
-    parser.add_argument("--seeds", type=positive_int, default=10, help="seeds 0 .. N-1")
-    parser.add_argument("--env", default="MountainCarContinuous-v0", help="gymnasium environment id")
-    parser.add_argument("--steps", type=positive_int, default=50_000, help="environment steps of every run")
-    parser.add_argument("--eval-freq", type=positive_int, default=10_000, help="steps between evaluations")
-    parser.add_argument("--eval-episodes", type=positive_int, default=5, help="episodes of each evaluation")
-    parser.add_argument("--workers", type=positive_int, default=1, help="runs at a time (one process each)")
-    parser.add_argument(
-        "--budgets", type=positive_int, nargs="+", help="the table's step budgets (default: 20000 and --steps)"
-    )
-    parser.add_argument("--solved-return", type=float, help="the return that counts as solved (default: the env's threshold)")
-    parser.add_argument("--report-only", action="store_true", help="only write the report from the finished runs")
+    parser = build_parser()
     args = parser.parse_args(argv)
+    try:
+        _compare(parser, args)
+    except KeyboardInterrupt:
+        raise SystemExit(
+            interrupted(parser.prog, f"the finished runs are kept in {args.output}; run the same command again to go on")
+        ) from None
 
+
+def _compare(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    import gymnasium as gym
+
+    twice = sorted({a for a in args.algos if args.algos.count(a) > 1})
+    if twice:
+        parser.error(f"argument --algos: each algorithm once, got {', '.join(twice)} more than once")
     settings = {"env": args.env, "steps": args.steps, "eval_freq": args.eval_freq, "eval_episodes": args.eval_episodes}
+    if args.report_only:
+        if not (args.output / "comparison.json").exists():
+            raise SystemExit(f"no comparison in {args.output}: run it first (without --report-only)")
+        settings = json.loads((args.output / "comparison.json").read_text())
+    if args.solved_return is None and gym.spec(settings["env"]).reward_threshold is None:
+        parser.error(f"argument --solved-return: is needed, since {settings['env']} has no reward_threshold")
+    too_big = [b for b in args.budgets or () if b > settings["steps"]]
+    if too_big:
+        parser.error(f"argument --budgets: each must be <= the steps of every run ({settings['steps']}), got {too_big}")
     failed = 0
     if not args.report_only:
+        if args.eval_freq > args.steps:
+            parser.error(f"argument --eval-freq: must be <= --steps ({args.steps}), got {args.eval_freq}")
+        missing = [a for a in args.algos if not _has_hyperparams(a, args.env)]
+        if missing:
+            parser.error(
+                f"argument --env: no hyper-parameters for {args.env} of {', '.join(missing)} "
+                f"(in {', '.join(str(_hyperparams_path(a)) for a in missing)})"
+            )
         failed = run_all(args.output, args.algos, range(args.seeds), settings, workers=args.workers)
-    elif not (args.output / "comparison.json").exists():
-        raise SystemExit(f"no comparison in {args.output}: run it first (without --report-only)")
     report(args.output, args.budgets, args.solved_return)
     print(f"wrote {args.output / 'comparison.md'}, comparison.png and summary.json")
     if failed:
