@@ -111,7 +111,7 @@ def test_unbounded_or_multidimensional_action_space_refused(space):
 def test_image_observation_refused():
     env = MoveToTarget()
     env.observation_space = gym.spaces.Box(0, 255, shape=(4, 4, 3), dtype=np.uint8)
-    with pytest.raises(ValueError, match="one-dimensional Box observation space"):
+    with pytest.raises(ValueError, match=r"flat Box observation space \(shape \(n,\), any n\)"):
         AC("MlpPolicy", env)
 
 

@@ -26,7 +26,7 @@ __all__ = [
 
 def check_spaces(algorithm: str, observation_space: spaces.Space, action_space: spaces.Space) -> None:
     """
-    Refuse spaces the algorithms cannot learn with: both must be one-dimensional Boxes, the action
+    Refuse spaces the algorithms cannot learn with: both must be flat Boxes (shape (n,), any n), the action
     Box with finite bounds (the actor's mean is squashed into them, and its head is a flat vector).
 
     :param algorithm: the algorithm's name, for the message
@@ -36,9 +36,11 @@ def check_spaces(algorithm: str, observation_space: spaces.Space, action_space: 
     if not isinstance(action_space, spaces.Box):
         raise ValueError(f"{algorithm} needs a continuous action space (gymnasium.spaces.Box), got {action_space}")
     if len(action_space.shape) != 1 or not np.all(np.isfinite(action_space.low) & np.isfinite(action_space.high)):
-        raise ValueError(f"{algorithm} needs a one-dimensional Box action space with finite bounds, got {action_space}")
+        raise ValueError(
+            f"{algorithm} needs a flat Box action space (shape (n,), any n) with finite bounds, got {action_space}"
+        )
     if not (isinstance(observation_space, spaces.Box) and len(observation_space.shape) == 1):
-        raise ValueError(f"{algorithm} needs a one-dimensional Box observation space, got {observation_space}")
+        raise ValueError(f"{algorithm} needs a flat Box observation space (shape (n,), any n), got {observation_space}")
 
 
 def _is_number(value: object) -> bool:

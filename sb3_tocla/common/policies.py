@@ -96,7 +96,7 @@ class OnlineActorCriticPolicy(BasePolicy):
         fast_updates: bool = True,
     ) -> None:
         if not isinstance(observation_space, spaces.Box) or len(observation_space.shape) != 1:
-            raise ValueError(f"observation_space must be a one-dimensional Box, got {observation_space}")
+            raise ValueError(f"observation_space must be a flat Box (shape (n,)), got {observation_space}")
         if optimizer_kwargs is not None and not isinstance(optimizer_kwargs, dict):
             raise ValueError(f"optimizer_kwargs must be None or a dict, got {optimizer_kwargs!r}")
         if optimizer_class in (th.optim.Adam, th.optim.AdamW):
