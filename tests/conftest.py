@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import signal
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -69,3 +71,20 @@ class ConstantReward(gym.Env):
 # imports this module, which registers it
 if "TuningMoveToTarget-v0" not in gym.registry:
     gym.register("TuningMoveToTarget-v0", entry_point=MoveToTarget)
+
+
+def sigint_by_default() -> None:
+    """
+    ``preexec_fn`` of a child that a test stops with SIGINT: the default disposition, as under a
+    terminal. A shell without job control starts background commands (a CI runner's, for one) with
+    SIGINT ignored, the children inherit that, and Python then installs no KeyboardInterrupt handler.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+@pytest.fixture
+def keyboard_interrupt_on_sigint():
+    """SIGINT raises KeyboardInterrupt in this process during the test, even where it was started with SIGINT ignored."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)

@@ -20,6 +20,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+from conftest import sigint_by_default
 
 pytestmark = [
     pytest.mark.slow,
@@ -109,7 +110,13 @@ class Command:
         self.out, self.err = cwd / "stdout.txt", cwd / "stderr.txt"
         with open(self.out, "w") as out, open(self.err, "w") as err:
             self.process = subprocess.Popen(
-                [sys.executable, *argv], cwd=cwd, env=env, stdout=out, stderr=err, start_new_session=True
+                [sys.executable, *argv],
+                cwd=cwd,
+                env=env,
+                stdout=out,
+                stderr=err,
+                start_new_session=True,
+                preexec_fn=sigint_by_default,
             )
 
     def wait_for(self, condition: Callable[[], bool], what: str, timeout: float = 240.0) -> None:

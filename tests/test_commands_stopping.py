@@ -66,7 +66,7 @@ def test_terminate_pool_does_not_wait_for_its_tasks():
 
 
 @pytest.mark.slow
-def test_studies_on_an_executor_of_others_stop_on_ctrl_c(tmp_path, monkeypatch):
+def test_studies_on_an_executor_of_others_stop_on_ctrl_c(tmp_path, monkeypatch, keyboard_interrupt_on_sigint):
     # gega.run in threads, on an executor the command does not own (a thread pool standing in for a Dask
     # cluster's): a Ctrl-C reaches the main thread alone, and must stop them all, recording nothing cut short
     step = Continuous_MountainCarEnv.step

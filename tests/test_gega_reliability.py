@@ -16,6 +16,7 @@ from pathlib import Path
 import distributed
 import numpy as np
 import pytest
+from conftest import sigint_by_default
 from gega_problems import (
     RELEASE,
     box_genes,
@@ -401,7 +402,9 @@ def test_ctrl_c_stops_at_once_leaves_no_process_and_resumes(tmp_path, workers):
     """SIGINT while runs hang: out within seconds, no worker left, nothing written after it; then resumed."""
     checkpoint = tmp_path / "c.jsonl"
     code = f"import gega_problems as p; p.interrupted_study({str(checkpoint)!r}, {workers!r})"
-    process = subprocess.Popen([sys.executable, "-c", code], env=ENV, stderr=subprocess.PIPE, text=True)
+    process = subprocess.Popen(
+        [sys.executable, "-c", code], env=ENV, stderr=subprocess.PIPE, text=True, preexec_fn=sigint_by_default
+    )
     try:
         # the initial population's 12 runs and 6 fitness lines are in: the runs of the first child hang
         wait_for(lambda: checkpoint.exists() and len(checkpoint.read_bytes().splitlines()) >= 19, 120)
