@@ -41,7 +41,7 @@ def test_discrete_action_space_refused(algo):
         (dict(exploration_std_min=float("inf")), "exploration_std_min"),
         (dict(exploration_decay="0.9"), "exploration_decay"),
         (dict(normalize_observations="yes"), "normalize_observations"),
-        (dict(normalize_observations=None), "normalize_observations"),
+        (dict(normalize_observations=1), "normalize_observations"),
         (dict(bootstrap_time_limits=1), "bootstrap_time_limits"),
         (dict(stats_window_size=0), "stats_window_size"),
         (dict(stats_window_size=2.5), "stats_window_size"),

@@ -30,8 +30,11 @@ def test_the_paper_algorithms_in_its_order():
 def test_table_iii_is_the_class_defaults(spec):
     """Table III is written once, in the registry; the classes' defaults must be those very numbers."""
     parameters = _parameters(spec)
+    model = spec.algorithm_class(env=None, _init_setup_model=False)  # every argument left at its default
     for gene, (mean, std) in spec.table_iii.items():
-        assert parameters[gene].default == mean, f"{spec.name}.{gene}"
+        assert parameters[gene].default is None, f"{spec.name}.{gene}: None, the recipe's (here the paper's) value"
+        assert spec.algorithm_class._paper_defaults[gene] == mean, f"{spec.name}.{gene}"
+        assert getattr(model, gene) == mean, f"{spec.name}.{gene}"
         assert std > 0
     assert spec.paper_values() == {gene: mean for gene, (mean, _) in spec.table_iii.items()}
 

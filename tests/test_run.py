@@ -170,18 +170,18 @@ def test_actor_learns_from_the_right_action(algo, learns_from, monkeypatch):
     # a narrow action box and sigma 1: most sampled actions fall outside it and are clipped
     model = algo("MlpPolicy", Narrow(), seed=0, policy_kwargs=SMALL_NET)
     learned, executed = [], []
-    rule = model._actor_rule
+    update = model._update_actor
 
-    def recording_rule(obs, actions, advantages, stds):
+    def recording_update(obs, actions, advantages, stds, rows):
         learned.append(actions.copy())
-        return rule(obs, actions, advantages, stds)
+        return update(obs, actions, advantages, stds, rows)
 
     class RecordExecuted(BaseCallback):
         def _on_step(self) -> bool:
             executed.append(self.locals["actions"].copy())
             return True
 
-    monkeypatch.setattr(model, "_actor_rule", recording_rule)
+    monkeypatch.setattr(model, "_update_actor", recording_update)
     model.learn(200, callback=RecordExecuted())
     learned_actions = np.concatenate(learned).ravel()
     executed_actions = np.concatenate(executed).ravel()

@@ -47,7 +47,7 @@ def test_hyperparameter_files_name_constructor_arguments(algo):
     # MountainCarContinuous-v0: the paper's Table III values, which are also the class defaults
     for name, (mean, _) in TABLE_III[algo.upper()].items():
         assert entries[ENV][name] == pytest.approx(mean, rel=1e-9)
-        assert parameters[name].default == pytest.approx(mean, rel=1e-9)
+        assert ALGORITHMS[algo]._paper_defaults[name] == pytest.approx(mean, rel=1e-9)
     # Pendulum-v1 only cuts an endless task short: its values bootstrap there
     assert entries["Pendulum-v1"]["bootstrap_time_limits"] is True
 

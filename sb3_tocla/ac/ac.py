@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any, ClassVar
 
 import numpy as np
@@ -10,7 +11,7 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
 from sb3_tocla.ac.policies import MlpPolicy
-from sb3_tocla.common.actor_rules import policy_gradient_weights
+from sb3_tocla.common.checks import check_finite_number
 from sb3_tocla.common.lambda_return import OneStepReturn
 from sb3_tocla.common.online import OnlineActorCritic
 from sb3_tocla.common.policies import OnlineActorCriticPolicy
@@ -33,11 +34,15 @@ class AC(OnlineActorCritic):
         remaining progress (default: the paper's Table III value)
     :param critic_learning_rate: Adam step size of the critic (default: Table III)
     :param gamma: discount factor, in [0, 1]
-    :param exploration_std: initial standard deviation sigma of the Gaussian exploration noise
-    :param exploration_decay: per finished episode, sigma <- max(exploration_std_min, sigma * decay)
-    :param exploration_std_min: the floor of sigma
-    :param normalize_observations: scale each observation dimension with real bounds (finite and within
-        +-1e6; larger ones stand for "unbounded") to [-1, 1]
+    :param exploration_std: initial standard deviation sigma of the Gaussian exploration noise (None:
+        the recipe's; the paper's 1.0)
+    :param exploration_decay: per finished episode (or step, see ``exploration_decay_per``),
+        sigma <- max(exploration_std_min, sigma * decay) (None: the recipe's; the paper's 0.9995)
+    :param exploration_std_min: the floor of sigma (None: the recipe's; the paper's 0.1)
+    :param normalize_observations: True or ``"bounds"``: scale each observation dimension with real
+        bounds (finite and within +-1e6; larger ones stand for "unbounded") to [-1, 1]; ``"running"``:
+        by running mean and variance (``VecNormalize``'s arithmetic, saved with the model); False or
+        ``"none"``: as they are (None: the recipe's; the paper's True)
     :param bootstrap_time_limits: at a time-limit truncation, treat the end as terminal, V = 0 (False,
         the default: as the paper's authors' code did, and what learns best on MountainCarContinuous-v0,
         docs/reproduction.md), or bootstrap the critic's target from V(S_T) (True: SB3's convention,
@@ -52,6 +57,11 @@ class AC(OnlineActorCritic):
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy}
+    # the paper's values (Table III) of the arguments left at None without a recipe
+    _paper_defaults: ClassVar[dict[str, Any]] = dict(
+        actor_learning_rate=5.309958359e-4,
+        critic_learning_rate=8.687286902e-4,
+    )
     # the score of the sampled action A_t, not of the clipped one the env received
     _actor_learns_from: ClassVar[str] = "sampled"
 
@@ -59,13 +69,13 @@ class AC(OnlineActorCritic):
         self,
         policy: str | type[OnlineActorCriticPolicy] = "MlpPolicy",
         env: GymEnv | str | None = None,
-        actor_learning_rate: float | Schedule = 5.309958359e-4,
-        critic_learning_rate: float | Schedule = 8.687286902e-4,
+        actor_learning_rate: float | Schedule | None = None,
+        critic_learning_rate: float | Schedule | None = None,
         gamma: float = 0.99,
-        exploration_std: float = 1.0,
-        exploration_decay: float = 0.9995,
-        exploration_std_min: float = 0.1,
-        normalize_observations: bool = True,
+        exploration_std: float | None = None,
+        exploration_decay: float | None = None,
+        exploration_std_min: float | None = None,
+        normalize_observations: bool | str | None = None,
         bootstrap_time_limits: bool = False,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -74,6 +84,10 @@ class AC(OnlineActorCritic):
         seed: int | None = None,
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
+        exploration_decay_per: str | None = None,
+        scale_rewards: bool | None = None,
+        entropy_coef: float | None = None,
+        recipe: str | None = None,
     ) -> None:
         super().__init__(
             policy,
@@ -92,13 +106,33 @@ class AC(OnlineActorCritic):
             verbose=verbose,
             seed=seed,
             device=device,
-            _init_setup_model=_init_setup_model,
+            _init_setup_model=False,
+            exploration_decay_per=exploration_decay_per,
+            scale_rewards=scale_rewards,
+            recipe=recipe,
         )
+        self.entropy_coef = self._setting("entropy_coef", entropy_coef)
+        check_finite_number("entropy_coef", self.entropy_coef)
+        if _init_setup_model:
+            self._setup_model()
 
     def _make_return_estimator(self) -> OneStepReturn:
         # critic target: R_{t+1} + gamma V(S_{t+1})
         return OneStepReturn(self.gamma)
 
-    def _actor_rule(self, obs: np.ndarray, actions: np.ndarray, advantages: np.ndarray, stds: np.ndarray) -> list[np.ndarray]:
-        # -delta log N(A; mu, sigma^2) has the gradient of (delta / sigma^2) 0.5 ||mu - A||^2
-        return [policy_gradient_weights(advantages, stds)]
+    def _update_actor(
+        self, obs: np.ndarray, actions: np.ndarray, advantages: np.ndarray, stds: np.ndarray, rows: np.ndarray | None
+    ) -> None:
+        # one step on -delta log pi(A | S) (- beta sign(delta) H(pi(S)) where sigma is learned); with a
+        # scheduled sigma its gradient is that of (delta / sigma^2) 0.5 ||mu - A||^2
+        assert self._learner is not None
+        active = np.flatnonzero(advantages)
+        if active.size == 0:
+            return
+        n_samples = len(advantages)
+        if active.size < n_samples:
+            obs, actions, advantages, stds = obs[active], actions[active], advantages[active], stds[active]
+            rows = None if rows is None else rows[active]
+        actor_loss = self._learner.score_step(obs, actions, advantages, stds, self.entropy_coef, n_samples, rows)
+        self._check_finite(math.isfinite(actor_loss), "actor", "its loss is", actor_loss)
+        self._count_actor_step(actor_loss)

@@ -163,11 +163,15 @@ class CACLA(CaclaActor, OnlineActorCritic):
     :param replay_batch_size: ``"episode_replay"``: the samples drawn, with replacement, for each step;
         for the actor, those with delta > 0 form its loss MSE(mu(S), A)
     :param replay_max_grad_norm: ``"episode_replay"``: the actor's gradient norm is clipped to this
-    :param exploration_std: initial standard deviation sigma of the Gaussian exploration noise
-    :param exploration_decay: per finished episode, sigma <- max(exploration_std_min, sigma * decay)
-    :param exploration_std_min: the floor of sigma
-    :param normalize_observations: scale each observation dimension with real bounds (finite and within
-        +-1e6; larger ones stand for "unbounded") to [-1, 1]
+    :param exploration_std: initial standard deviation sigma of the Gaussian exploration noise (None:
+        the recipe's; the paper's 1.0)
+    :param exploration_decay: per finished episode (or step, see ``exploration_decay_per``),
+        sigma <- max(exploration_std_min, sigma * decay) (None: the recipe's; the paper's 0.9995)
+    :param exploration_std_min: the floor of sigma (None: the recipe's; the paper's 0.1)
+    :param normalize_observations: True or ``"bounds"``: scale each observation dimension with real
+        bounds (finite and within +-1e6; larger ones stand for "unbounded") to [-1, 1]; ``"running"``:
+        by running mean and variance (``VecNormalize``'s arithmetic, saved with the model); False or
+        ``"none"``: as they are (None: the recipe's; the paper's True)
     :param bootstrap_time_limits: at a time-limit truncation, treat the end as terminal, V = 0 (False,
         the default: as the paper's authors' code did, and what learns best on MountainCarContinuous-v0,
         docs/reproduction.md), or bootstrap the critic's target from V(S_T) (True: SB3's convention,
@@ -182,14 +186,19 @@ class CACLA(CaclaActor, OnlineActorCritic):
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy}
+    # the paper's values (Table III) of the arguments left at None without a recipe
+    _paper_defaults: ClassVar[dict[str, Any]] = dict(
+        actor_learning_rate=4.333557417e-3,
+        critic_learning_rate=7.373596187e-4,
+    )
     _logs_update_fraction: ClassVar[bool] = True
 
     def __init__(
         self,
         policy: str | type[OnlineActorCriticPolicy] = "MlpPolicy",
         env: GymEnv | str | None = None,
-        actor_learning_rate: float | Schedule = 4.333557417e-3,
-        critic_learning_rate: float | Schedule = 7.373596187e-4,
+        actor_learning_rate: float | Schedule | None = None,
+        critic_learning_rate: float | Schedule | None = None,
         gamma: float = 0.99,
         variance_scaled: bool = False,
         actor_update: str = "online",
@@ -198,10 +207,10 @@ class CACLA(CaclaActor, OnlineActorCritic):
         replay_gradient_steps: int = 100,
         replay_batch_size: int = 32,
         replay_max_grad_norm: float = 1.0,
-        exploration_std: float = 1.0,
-        exploration_decay: float = 0.9995,
-        exploration_std_min: float = 0.1,
-        normalize_observations: bool = True,
+        exploration_std: float | None = None,
+        exploration_decay: float | None = None,
+        exploration_std_min: float | None = None,
+        normalize_observations: bool | str | None = None,
         bootstrap_time_limits: bool = False,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -210,6 +219,9 @@ class CACLA(CaclaActor, OnlineActorCritic):
         seed: int | None = None,
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
+        exploration_decay_per: str | None = None,
+        scale_rewards: bool | None = None,
+        recipe: str | None = None,
     ) -> None:
         super().__init__(
             policy,
@@ -229,6 +241,9 @@ class CACLA(CaclaActor, OnlineActorCritic):
             seed=seed,
             device=device,
             _init_setup_model=False,
+            exploration_decay_per=exploration_decay_per,
+            scale_rewards=scale_rewards,
+            recipe=recipe,
         )
         if critic_update not in CRITIC_UPDATES:
             raise ValueError(f"critic_update must be one of {CRITIC_UPDATES}, got {critic_update!r}")

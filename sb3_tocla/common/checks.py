@@ -75,6 +75,18 @@ def check_positive(name: str, value: float) -> None:
         raise ValueError(f"{name} must be a positive finite number, got {value!r}")
 
 
+def check_finite_number(name: str, value: float, low: float = 0.0) -> None:
+    """
+    Refuse a value that is not a finite number >= ``low``.
+
+    :param name: the parameter's name, for the message
+    :param value: the value
+    :param low: the smallest value allowed
+    """
+    if not _is_number(value) or not math.isfinite(value) or value < low:
+        raise ValueError(f"{name} must be a finite number >= {low}, got {value!r}")
+
+
 def check_integer(name: str, value: int, low: int) -> None:
     """
     Refuse a value that is not an integer >= ``low`` (a bool is refused).

@@ -52,6 +52,7 @@ class ForwardTDCritic:
         self, td_lambda: float, return_horizon: int | None, horizon_eta: float, max_return_horizon: int
     ) -> None:
         # the constructor's arguments (see FAC and TOCLA), checked; K resolved once
+        td_lambda = self._setting("td_lambda", td_lambda)  # type: ignore[attr-defined]
         self.td_lambda = td_lambda
         self.horizon_eta = horizon_eta
         self.max_return_horizon = max_return_horizon

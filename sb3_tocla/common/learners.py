@@ -7,7 +7,9 @@ says *how*, on the policy's own parameters and optimisers:
 - :class:`AutogradLearner`: torch modules, autograd and the optimisers' ``step()``; any network,
   optimiser or device;
 - :class:`CompiledLearner`: the numba kernels of :mod:`sb3_tocla.common.fast_mlp`, one call for the
-  forward pass, the backward pass and Adam's step, on the same tensors.
+  forward pass, the backward pass and Adam's step, on the same tensors;
+- :class:`ObGDLearner`: autograd and the overshooting-bounded step of
+  :class:`~sb3_tocla.common.obgd.ObGD`, with eligibility traces for the backward view.
 
 :func:`make_learner` chooses between them once, when ``learn()`` starts. Both take raw
 observations (the policy's scaling is applied inside) and never step on a non-finite loss; the loop
@@ -16,14 +18,18 @@ checks what they return and raises :class:`DivergenceError`.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import torch as th
 from stable_baselines3.common.utils import update_learning_rate
 
+from sb3_tocla.common.actor_rules import policy_gradient_weights
 from sb3_tocla.common.fast_mlp import FastMLP, unsupported_reason
+from sb3_tocla.common.obgd import ObGD
 from sb3_tocla.common.policies import OnlineActorCriticPolicy
 
-__all__ = ["AutogradLearner", "CompiledLearner", "DivergenceError", "Learner", "make_learner"]
+__all__ = ["AutogradLearner", "CompiledLearner", "DivergenceError", "Learner", "ObGDLearner", "make_learner"]
 
 
 class DivergenceError(FloatingPointError):
@@ -44,6 +50,9 @@ class Learner:
 
     def __init__(self, policy: OnlineActorCriticPolicy) -> None:
         self.policy = policy
+        #: with a learned standard deviation: sigma(S) of the last :meth:`means` call, float32
+        #: (n, act_dim); None when the algorithm schedules sigma
+        self.stds: np.ndarray | None = None
 
     def set_learning_rates(self, actor: float, critic: float) -> None:
         """
@@ -99,6 +108,37 @@ class Learner:
         """
         raise NotImplementedError
 
+    def score_step(
+        self,
+        obs: np.ndarray,
+        actions: np.ndarray,
+        advantages: np.ndarray,
+        stds: np.ndarray,
+        entropy_coef: float,
+        denominator: int,
+        rows: np.ndarray | None = None,
+    ) -> float:
+        """
+        One policy-gradient step: on -sum_i delta_i y_i / denominator, with
+        y_i = log pi(A_i | S_i) + entropy_coef * sign(delta_i) * H(pi(. | S_i)) (no step when not finite).
+
+        With a scheduled sigma the entropy has no gradient and this is the actor step with the
+        weights delta_i / sigma_i^2 (what this base class does).
+
+        :param obs: raw observations, shape (m, obs_dim)
+        :param actions: the sampled actions A, shape (m, act_dim)
+        :param advantages: the non-zero advantages delta, shape (m,)
+        :param stds: the scheduled sigma of each sample, shape (m,) (unused where sigma is learned)
+        :param entropy_coef: the entropy term's coefficient
+        :param denominator: the loss's denominator (the round's number of samples)
+        :param rows: where these states are in the batch of the last :meth:`means` call, if they are
+        :return: the loss before the step
+        """
+        return self.actor_step(obs, actions, policy_gradient_weights(advantages, stds), denominator, rows)
+
+    def episode_ended(self) -> None:
+        """Say that an episode ended (a learner with eligibility traces zeroes them)."""
+
     def weights_changed(self) -> None:
         """Say that the weights were changed by something else than this learner (forget reusable passes)."""
 
@@ -111,8 +151,11 @@ class AutogradLearner(Learner):
 
     def means(self, obs: np.ndarray) -> tuple[np.ndarray, bool]:
         with th.no_grad():
-            mean = self.policy.actor_mean(self._features(obs)).cpu().numpy()
-        return mean, bool(np.isfinite(mean).all())
+            mean, std = self.policy.actor_distribution(self._features(obs))
+            mean = mean.cpu().numpy()
+            if std is not None:
+                self.stds = std.cpu().numpy()
+        return mean, bool(np.isfinite(mean).all()) and (std is None or bool(np.isfinite(self.stds).all()))
 
     def values(self, obs: np.ndarray) -> tuple[np.ndarray, bool]:
         with th.no_grad():
@@ -144,6 +187,124 @@ class AutogradLearner(Learner):
             actor_loss.backward()
             policy.actor_optimizer.step()
         return loss
+
+    def _score_outputs(
+        self, obs: np.ndarray, actions: np.ndarray, advantages: np.ndarray, stds: np.ndarray, entropy_coef: float
+    ) -> th.Tensor:
+        # y_i = log pi(A_i | S_i) + entropy_coef * sign(delta_i) * H(pi(. | S_i)), with the gradient
+        policy = self.policy
+        mean, std = policy.actor_distribution(self._features(obs))
+        if std is None:
+            std = th.as_tensor(stds, device=policy.device, dtype=th.float32)[:, None].expand_as(mean)
+        distribution = th.distributions.Normal(mean, std)
+        outputs = distribution.log_prob(th.as_tensor(actions, device=policy.device, dtype=th.float32)).sum(dim=1)
+        if entropy_coef != 0.0 and policy.learn_std:
+            signs = th.as_tensor(np.sign(advantages), device=policy.device, dtype=th.float32)
+            outputs = outputs + entropy_coef * signs * distribution.entropy().sum(dim=1)
+        return outputs
+
+    def score_step(
+        self,
+        obs: np.ndarray,
+        actions: np.ndarray,
+        advantages: np.ndarray,
+        stds: np.ndarray,
+        entropy_coef: float,
+        denominator: int,
+        rows: np.ndarray | None = None,
+    ) -> float:
+        if not self.policy.learn_std:
+            return super().score_step(obs, actions, advantages, stds, entropy_coef, denominator, rows)
+        policy = self.policy
+        outputs = self._score_outputs(obs, actions, advantages, stds, entropy_coef)
+        actor_loss = -(th.as_tensor(advantages, device=policy.device, dtype=th.float32) * outputs).sum() / denominator
+        loss = float(actor_loss.detach())
+        if np.isfinite(loss):
+            policy.actor_optimizer.zero_grad(set_to_none=True)
+            actor_loss.backward()
+            policy.actor_optimizer.step()
+        return loss
+
+
+class ObGDLearner(AutogradLearner):
+    """
+    Autograd and :class:`~sb3_tocla.common.obgd.ObGD`: every update moves an output y toward a target
+    by an error delta with the overshooting-bounded step.
+
+    - critic: y = V(S), delta = target - V(S) (the TD error, or the K-bounded return's advantage);
+    - CACLA's actor step toward A: y = u . mu(S) with u = (A - mu(S)) / ||A - mu(S)|| held fixed,
+      delta = w ||A - mu(S)|| (the distance to the target, docs/streaming.md derives it);
+    - the policy-gradient step: y = log pi(A | S) (+ the entropy term), delta = the advantage.
+
+    With ``trace_decay`` c > 0 the critic's and the policy-gradient steps use eligibility traces
+    e <- c e + grad y (the backward view; one sample per step, zeroed at episode ends).
+    Several samples at once (several envs, no traces) take one step on sum_i delta_i grad y_i / m,
+    bounded with the largest |delta_i|.
+
+    :param policy: the policy, with :class:`~sb3_tocla.common.obgd.ObGD` as both optimisers
+    :param trace_decay: c = gamma * lambda of the traces, 0 for none
+    """
+
+    def __init__(self, policy: OnlineActorCriticPolicy, trace_decay: float = 0.0) -> None:
+        super().__init__(policy)
+        self.trace_decay = trace_decay
+
+    def _bounded_step(self, optimizer: ObGD, outputs: th.Tensor, errors: np.ndarray, denominator: int, decay: float) -> None:
+        scale = float(np.max(np.abs(errors)))
+        if not (math.isfinite(scale) and scale > 0.0):
+            return  # no error: no step (a non-finite one is the loop's to report)
+        optimizer.zero_grad(set_to_none=True)
+        if len(errors) == 1 and denominator == 1:
+            outputs.sum().backward()
+            optimizer.step_toward(float(errors[0]), decay)
+            return
+        if decay > 0.0:
+            raise ValueError("eligibility traces take one sample per step: train with one env")
+        weights = th.as_tensor(errors / (scale * denominator), device=self.policy.device, dtype=th.float32)
+        (outputs * weights).sum().backward()
+        optimizer.step_toward(scale, 0.0)
+
+    def critic_step(self, obs: np.ndarray, targets: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+        values_t = self.policy.value(self._features(obs))
+        values = values_t.detach().cpu().numpy().astype(np.float64)
+        self._bounded_step(self.policy.critic_optimizer, values_t, targets - values, len(values), self.trace_decay)
+        return values
+
+    def actor_step(
+        self, obs: np.ndarray, actions: np.ndarray, weights: np.ndarray, denominator: int, rows: np.ndarray | None = None
+    ) -> float:
+        policy = self.policy
+        mean = policy.actor_distribution(self._features(obs))[0]
+        differences = th.as_tensor(actions, device=policy.device, dtype=th.float32) - mean.detach()
+        distances = differences.norm(dim=1)
+        loss = float((th.as_tensor(weights, dtype=th.float32) * 0.5 * distances.square()).sum()) / denominator
+        keep = (distances > 0.0).cpu().numpy()
+        if np.isfinite(loss) and keep.any():
+            directions = differences[keep] / distances[keep, None]
+            outputs = (directions * mean[keep]).sum(dim=1)
+            errors = weights[keep] * distances[keep].cpu().numpy().astype(np.float64)
+            self._bounded_step(policy.actor_optimizer, outputs, errors, denominator, 0.0)
+        return loss
+
+    def score_step(
+        self,
+        obs: np.ndarray,
+        actions: np.ndarray,
+        advantages: np.ndarray,
+        stds: np.ndarray,
+        entropy_coef: float,
+        denominator: int,
+        rows: np.ndarray | None = None,
+    ) -> float:
+        outputs = self._score_outputs(obs, actions, advantages, stds, entropy_coef)
+        loss = float(-(th.as_tensor(advantages, dtype=th.float32) * outputs.detach()).sum()) / denominator
+        if np.isfinite(loss):
+            self._bounded_step(self.policy.actor_optimizer, outputs, advantages, denominator, self.trace_decay)
+        return loss
+
+    def episode_ended(self) -> None:
+        self.policy.actor_optimizer.reset_traces()
+        self.policy.critic_optimizer.reset_traces()
 
 
 class CompiledLearner(Learner):
@@ -197,6 +358,14 @@ def compiled_unsupported_reason(policy: OnlineActorCriticPolicy) -> str | None:
     """
     if not policy.fast_updates:
         return "fast_updates is False"
+    for option, reason in (
+        (policy.learn_std, "the standard deviation is learned"),
+        (not policy.squash_mean, "the mean is not squashed"),
+        (policy.observation_normalization == "running", "observations are normalised by running statistics"),
+        (policy.layer_norm, "the networks have layer normalisation"),
+    ):
+        if option:
+            return reason
     for name in ("actor", "critic"):
         reason = unsupported_reason(getattr(policy, name), getattr(policy, f"{name}_optimizer"))
         if reason is not None:
@@ -204,15 +373,24 @@ def compiled_unsupported_reason(policy: OnlineActorCriticPolicy) -> str | None:
     return None
 
 
-def make_learner(policy: OnlineActorCriticPolicy) -> tuple[Learner, str | None]:
+def make_learner(policy: OnlineActorCriticPolicy, trace_decay: float = 0.0) -> tuple[Learner, str | None]:
     """
-    The compiled learner where the policy allows it, else the autograd one.
+    The ObGD learner for ObGD optimisers, else the compiled learner where the policy allows it,
+    else the autograd one.
 
     Call it again after the parameters or optimiser states were replaced (load, ``set_parameters``):
     the compiled learner holds views of them.
 
     :param policy: the policy
+    :param trace_decay: the eligibility traces' decay gamma * lambda (ObGD only; 0 for none)
     :return: the learner, and why the compiled one does not apply (None when it does)
     """
+    obgd = [isinstance(o, ObGD) for o in (policy.actor_optimizer, policy.critic_optimizer)]
+    if any(obgd):
+        if not all(obgd):
+            raise ValueError("optimizer_class: ObGD must be the optimiser of both networks")
+        return ObGDLearner(policy, trace_decay), "the optimiser is ObGD"
+    if trace_decay > 0.0:
+        raise ValueError("eligibility traces need ObGD as the optimiser (policy_kwargs optimizer_class=ObGD)")
     reason = compiled_unsupported_reason(policy)
     return (AutogradLearner(policy) if reason is not None else CompiledLearner(policy)), reason

@@ -39,7 +39,9 @@ from sb3_tocla.common.checks import (
     check_spaces,
 )
 from sb3_tocla.common.learners import DivergenceError, Learner, make_learner
-from sb3_tocla.common.policies import MAX_SCALED_BOUND, OnlineActorCriticPolicy
+from sb3_tocla.common.normalization import ReturnScaler
+from sb3_tocla.common.policies import MAX_SCALED_BOUND, OBSERVATION_NORMALIZATIONS, OnlineActorCriticPolicy
+from sb3_tocla.common.recipes import recipe_policy_kwargs, recipe_settings
 
 __all__ = ["DivergenceError", "OnlineActorCritic", "ReturnEstimator"]
 
@@ -89,12 +91,19 @@ class OnlineActorCritic(BaseAlgorithm):
     :param critic_learning_rate: Adam step size of the critic, a float or a schedule
     :param gamma: discount factor, in [0, 1]
     :param exploration_std: initial standard deviation sigma of the Gaussian exploration noise
-    :param exploration_decay: after every finished episode of an env, that env's sigma becomes
-        ``max(exploration_std_min, sigma * exploration_decay)``; in (0, 1]
+    :param exploration_decay: after every finished episode of an env (or every step, see
+        ``exploration_decay_per``), that env's sigma becomes ``max(exploration_std_min, sigma *
+        exploration_decay)``; in (0, 1]
     :param exploration_std_min: the floor of sigma
-    :param normalize_observations: scale each observation dimension with real bounds (finite and within
-        +-1e6; larger ones stand for "unbounded") to [-1, 1]; set it to False when a ``VecNormalize``
-        already normalises observations
+    :param exploration_decay_per: ``"episode"`` (the paper's schedule) or ``"step"``: when sigma decays
+    :param normalize_observations: True or ``"bounds"``: scale each observation dimension with real
+        bounds (finite and within +-1e6; larger ones stand for "unbounded") to [-1, 1]; ``"running"``:
+        normalise by running mean and variance, updated with every observation during ``learn()``
+        (``VecNormalize``'s arithmetic, saved with the model); False or ``"none"``: leave them as they
+        are (for a ``VecNormalize`` that already normalises them)
+    :param scale_rewards: divide rewards by the running standard deviation of the discounted return
+        (``VecNormalize(norm_reward=True)``'s arithmetic, kept with the model); the return estimators
+        and the critic see the scaled rewards, the episode statistics the env's own
     :param bootstrap_time_limits: at a time-limit truncation, treat the end as terminal, V = 0 (False,
         the default: as the paper's authors' code did, and what learns best on MountainCarContinuous-v0,
         docs/reproduction.md), or bootstrap the critic's target from V(S_T) (True: SB3's convention,
@@ -118,13 +127,13 @@ class OnlineActorCritic(BaseAlgorithm):
         self,
         policy: str | type[OnlineActorCriticPolicy],
         env: GymEnv | str | None,
-        actor_learning_rate: float | Schedule,
-        critic_learning_rate: float | Schedule,
+        actor_learning_rate: float | Schedule | None = None,
+        critic_learning_rate: float | Schedule | None = None,
         gamma: float = 0.99,
-        exploration_std: float = 1.0,
-        exploration_decay: float = 0.9995,
-        exploration_std_min: float = 0.1,
-        normalize_observations: bool = True,
+        exploration_std: float | None = None,
+        exploration_decay: float | None = None,
+        exploration_std_min: float | None = None,
+        normalize_observations: bool | str | None = None,
         bootstrap_time_limits: bool = False,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -133,7 +142,21 @@ class OnlineActorCritic(BaseAlgorithm):
         seed: int | None = None,
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
+        exploration_decay_per: str | None = None,
+        scale_rewards: bool | None = None,
+        recipe: str | None = None,
     ) -> None:
+        # the arguments left at None take the recipe's values (the paper's without one)
+        self.recipe = recipe
+        self._settings = recipe_settings(recipe, self._paper_defaults)
+        actor_learning_rate = self._setting("actor_learning_rate", actor_learning_rate)
+        critic_learning_rate = self._setting("critic_learning_rate", critic_learning_rate)
+        exploration_std = self._setting("exploration_std", exploration_std)
+        exploration_decay = self._setting("exploration_decay", exploration_decay)
+        exploration_std_min = self._setting("exploration_std_min", exploration_std_min)
+        exploration_decay_per = self._setting("exploration_decay_per", exploration_decay_per)
+        normalize_observations = self._setting("normalize_observations", normalize_observations)
+        scale_rewards = self._setting("scale_rewards", scale_rewards)
         if isinstance(policy, str) and policy not in self.policy_aliases:
             raise ValueError(f"policy must be one of {sorted(self.policy_aliases)} or a policy class, got {policy!r}")
         if not isinstance(policy, str) and not (isinstance(policy, type) and issubclass(policy, OnlineActorCriticPolicy)):
@@ -149,7 +172,16 @@ class OnlineActorCritic(BaseAlgorithm):
                 f"exploration_std_min must be at most exploration_std ({exploration_std!r}), got {exploration_std_min!r}"
             )
         check_range("exploration_decay", exploration_decay, 0.0, 1.0, low_open=True)
-        check_bool("normalize_observations", normalize_observations)
+        if not any(
+            normalize_observations is v or (isinstance(v, str) and normalize_observations == v)
+            for v in OBSERVATION_NORMALIZATIONS
+        ):
+            raise ValueError(
+                f"normalize_observations must be True, False, 'bounds', 'running' or 'none', got {normalize_observations!r}"
+            )
+        if exploration_decay_per not in ("episode", "step"):
+            raise ValueError(f"exploration_decay_per must be 'episode' or 'step', got {exploration_decay_per!r}")
+        check_bool("scale_rewards", scale_rewards)
         check_bool("bootstrap_time_limits", bootstrap_time_limits)
         check_integer("stats_window_size", stats_window_size, 1)
         check_integer("verbose", verbose, 0)
@@ -159,6 +191,7 @@ class OnlineActorCritic(BaseAlgorithm):
             raise ValueError(f"tensorboard_log must be None or a folder path, got {tensorboard_log!r}")
         if policy_kwargs is not None and not isinstance(policy_kwargs, dict):
             raise ValueError(f"policy_kwargs must be None or a dict, got {policy_kwargs!r}")
+        policy_kwargs = recipe_policy_kwargs(recipe, self._actor_learns_from == "sampled", policy_kwargs)
         super().__init__(
             policy=policy,
             env=env,
@@ -181,7 +214,11 @@ class OnlineActorCritic(BaseAlgorithm):
         self.exploration_decay = exploration_decay
         self.exploration_std_min = exploration_std_min
         self.normalize_observations = normalize_observations
+        self.exploration_decay_per = exploration_decay_per
+        self.scale_rewards = bool(scale_rewards)
         self.bootstrap_time_limits = bool(bootstrap_time_limits)  # a numpy bool as a plain one
+        #: the running statistics of the discounted return (``scale_rewards``); saved with the model
+        self._reward_scaler: ReturnScaler | None = None
 
         # Per-env learning state, created at the first learn(); saved with the model.
         self.exploration_stds: np.ndarray | None = None
@@ -198,6 +235,13 @@ class OnlineActorCritic(BaseAlgorithm):
             self._setup_model()
 
     # ---- what an algorithm defines -----------------------------------------------------------------
+
+    #: the algorithm's own paper values of the arguments left at None (Table III's learning rates, lambda)
+    _paper_defaults: ClassVar[dict[str, Any]] = {}
+
+    def _setting(self, name: str, value: Any) -> Any:
+        """The value of argument ``name``: ``value``, or the recipe's where it is None."""
+        return self._settings[name] if value is None else value
 
     def _make_return_estimator(self) -> ReturnEstimator:
         """The critic target of one env: TD(0) or the K-bounded lambda-return."""
@@ -228,6 +272,26 @@ class OnlineActorCritic(BaseAlgorithm):
     #: whether the critic steps toward each target when it is ready (False: it learns some other
     #: way, such as CACLA's episode-end replay, and the targets only give the advantages)
     _critic_learns_online: bool = True
+
+    def _update_actor(
+        self, obs: np.ndarray, actions: np.ndarray, advantages: np.ndarray, stds: np.ndarray, rows: np.ndarray | None
+    ) -> None:
+        """
+        The actor's update on a round of ready samples: the steps of :meth:`_actor_rule`, in order
+        (the policy-gradient algorithms take their score step instead).
+
+        :param obs: raw observations, shape (m, obs_dim)
+        :param actions: the actions (see ``_actor_learns_from``), shape (m, act_dim)
+        :param advantages: target - V(S), shape (m,)
+        :param stds: the scheduled sigma of each sample, shape (m,)
+        :param rows: where these states are in this step's actor pass, or None
+        """
+        for weights in self._actor_rule(obs, actions, advantages, stds):
+            if self._actor_step(obs, actions, weights, rows):
+                rows = None  # the weights moved: the kept pass is stale
+
+    #: the decay gamma * lambda of the learner's eligibility traces (0: none; StreamAC's are on)
+    _trace_decay: float = 0.0
 
     def _observe_transitions(
         self, obs: np.ndarray, rewards: list[float], next_obs: np.ndarray, terminated: list[bool]
@@ -338,6 +402,15 @@ class OnlineActorCritic(BaseAlgorithm):
             self._pending = [deque() for _ in range(self.n_envs)]
         if isinstance(self._last_obs, np.ndarray) and not np.isfinite(self._last_obs).all():
             self._refuse_env_output(self._last_obs, np.zeros(self.n_envs), "first observation")
+        self._check_no_double_normalization()
+        self._running_statistics = self.policy.observation_normalization == "running"
+        if self._running_statistics and env_resets:
+            self.policy.update_observation_statistics(self._last_obs)  # as VecNormalize does at a reset
+        if self.scale_rewards:
+            if self._reward_scaler is None:
+                self._reward_scaler = ReturnScaler(self.n_envs, self.gamma)
+            if env_resets or len(self._reward_scaler.returns) != self.n_envs:
+                self._reward_scaler.reset(self.n_envs)
         self._stds_column = self.exploration_stds.astype(np.float32)[:, None]
         self._env_rows = np.arange(self.n_envs)
         self._critic_rows = self._env_rows + self.n_envs
@@ -346,15 +419,31 @@ class OnlineActorCritic(BaseAlgorithm):
         self._action_low = self.action_space.low.astype(np.float32).ravel()
         self._action_high = self.action_space.high.astype(np.float32).ravel()
         # chosen again at every learn(): a load or set_parameters replaces the tensors it works on
-        self._learner, reason = make_learner(self.policy)
+        self._learner, reason = make_learner(self.policy, self._trace_decay)
         if reason is not None and self.policy.fast_updates and self.verbose >= 1:
             print(f"{type(self).__name__}: training with autograd, the compiled updates do not apply ({reason})")
         self._set_learning_rates()
         return total_timesteps, callback
 
+    def _check_no_double_normalization(self) -> None:
+        # a VecNormalize under a model that normalises by itself would normalise twice
+        vec_normalize = self._vec_normalize_env
+        if vec_normalize is None:
+            return
+        if self.policy.observation_normalization == "running" and vec_normalize.norm_obs:
+            raise ValueError(
+                "normalize_observations='running' normalises observations itself, and the env is a VecNormalize that "
+                "normalises them too: use one (VecNormalize(norm_obs=False) or normalize_observations=False)"
+            )
+        if self.scale_rewards and vec_normalize.norm_reward:
+            raise ValueError(
+                "scale_rewards=True scales rewards itself, and the env is a VecNormalize that scales them too: use one "
+                "(VecNormalize(norm_reward=False) or scale_rewards=False)"
+            )
+
     def _excluded_save_params(self) -> list[str]:
         # the learner holds (views of) the policy's tensors: made again by learn()
-        return [*super()._excluded_save_params(), "_learner"]
+        return [*super()._excluded_save_params(), "_learner", "_settings"]
 
     def _set_learning_rates(self) -> None:
         assert self._learner is not None
@@ -427,7 +516,7 @@ class OnlineActorCritic(BaseAlgorithm):
         actions = means[:n_envs]
         self._check_finite(finite, "actor", "its output is", actions, step=self.num_timesteps + n_envs, hint=False)
         noise = self._noise_rng.standard_normal(actions.shape, dtype=np.float32)
-        noise *= self._stds_column
+        noise *= self._stds_column if learner.stds is None else learner.stds[:n_envs]
         actions += noise
         # the policy-gradient score needs the sampled action: log N(clip(A); mu, sigma^2) has a
         # score whose mean is not zero near the bounds
@@ -441,6 +530,10 @@ class OnlineActorCritic(BaseAlgorithm):
         if not (math.isfinite(sum(reward_list)) and math.isfinite(new_obs.sum())):
             self._refuse_env_output(new_obs, rewards)
         self._update_info_buffer(infos, dones)
+        if self._running_statistics:
+            self.policy.update_observation_statistics(new_obs)
+        if self._reward_scaler is not None and self.scale_rewards:
+            reward_list = self._reward_scaler.scale(rewards, dones).tolist()
 
         # Bootstrap value of S_{t+1}: 0 if terminated, V(S_{t+1}) otherwise, also at a time-limit
         # truncation, where the VecEnv has already reset and S_{t+1} is the terminal observation
@@ -493,16 +586,27 @@ class OnlineActorCritic(BaseAlgorithm):
                 None if r > 0 else (critic_rows, actor_rows) if every_env else (critic_rows[envs], actor_rows[envs]),
             )
 
+        per_step = self.exploration_decay_per == "step"
         if any_done:
             for i in range(n_envs):
                 if done_list[i]:
                     self._on_episode_end(i)
-                    self.exploration_stds[i] = max(self.exploration_std_min, self.exploration_stds[i] * self.exploration_decay)
+                    learner.episode_ended()
+                    if not per_step:
+                        self.exploration_stds[i] = max(
+                            self.exploration_std_min, self.exploration_stds[i] * self.exploration_decay
+                        )
                     self._episode_num += 1
                     if log_interval is not None and self._episode_num % log_interval == 0:
                         self.dump_logs()
+        if per_step:
+            np.maximum(self.exploration_std_min, self.exploration_stds * self.exploration_decay, out=self.exploration_stds)
+        if any_done or per_step:
             self._stds_column = self.exploration_stds.astype(np.float32)[:, None]
             self.policy.exploration_std = float(self.exploration_stds[0])
+        if learner.stds is not None:
+            self._stats["learned_std"] += float(learner.stds[:n_envs].mean())
+            self._stats["learned_std_steps"] += 1
         self._last_obs = new_obs  # type: ignore[assignment]
         self._last_episode_starts = dones
         if self._vec_normalize_env is not None:
@@ -563,10 +667,7 @@ class OnlineActorCritic(BaseAlgorithm):
         critic_loss = 0.5 * sum(a * a for a in advantage_list) / len(advantage_list)
         self._check_finite(math.isfinite(critic_loss), "critic", "its loss is", critic_loss)
 
-        actor_rows = None if rows is None else rows[1]
-        for weights in self._actor_rule(obs, actions, advantages, stds):
-            if self._actor_step(obs, actions, weights, actor_rows):
-                actor_rows = None  # the weights moved: the kept pass is stale
+        self._update_actor(obs, actions, advantages, stds, None if rows is None else rows[1])
 
         self._n_updates += 1
         stats = self._stats
@@ -625,7 +726,19 @@ class OnlineActorCritic(BaseAlgorithm):
     # ---- logging -----------------------------------------------------------------------------------
 
     def _reset_train_stats(self) -> None:
-        self._stats = dict.fromkeys(("critic_loss", "td_error", "positive", "samples", "actor_loss", "actor_steps"), 0.0)
+        self._stats = dict.fromkeys(
+            (
+                "critic_loss",
+                "td_error",
+                "positive",
+                "samples",
+                "actor_loss",
+                "actor_steps",
+                "learned_std",
+                "learned_std_steps",
+            ),
+            0.0,
+        )
 
     def dump_logs(self) -> None:
         """Write the rollout, time and train statistics gathered since the last dump."""
@@ -650,7 +763,10 @@ class OnlineActorCritic(BaseAlgorithm):
                 self.logger.record("train/actor_update_fraction", stats["positive"] / stats["samples"])
         if stats["actor_steps"] > 0:
             self.logger.record("train/actor_loss", stats["actor_loss"] / stats["actor_steps"])
-        self.logger.record("train/exploration_std", float(np.mean(self.exploration_stds)))
+        if stats["learned_std_steps"] > 0:  # the mean of the learned sigma(S) acted with
+            self.logger.record("train/exploration_std", stats["learned_std"] / stats["learned_std_steps"])
+        else:
+            self.logger.record("train/exploration_std", float(np.mean(self.exploration_stds)))
         self.logger.record("train/actor_learning_rate", self.actor_lr_schedule(self._current_progress_remaining))
         self.logger.record("train/critic_learning_rate", self.critic_lr_schedule(self._current_progress_remaining))
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")

@@ -11,7 +11,20 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
-__all__ = ["DEFAULT_ADAM_EPS", "MAX_SCALED_BOUND", "OnlineActorCriticPolicy", "observation_scaling"]
+from sb3_tocla.common.normalization import CLIP, EPSILON, RunningMoments
+
+__all__ = [
+    "DEFAULT_ADAM_EPS",
+    "MAX_SCALED_BOUND",
+    "OBSERVATION_NORMALIZATIONS",
+    "OnlineActorCriticPolicy",
+    "observation_scaling",
+    "sparse_init_",
+]
+
+#: what ``normalize_observations`` takes: True or "bounds" (each bounded dimension to [-1, 1]),
+#: "running" (running mean and variance, VecNormalize's arithmetic), False or "none"
+OBSERVATION_NORMALIZATIONS = (True, False, "bounds", "running", "none")
 
 # Adam's epsilon for both networks. With batch-1 online updates most gradient entries are tiny, and
 # with eps = 1e-8 Adam turns each of them into a full-size step; 0.01 (the value the paper's authors
@@ -45,13 +58,35 @@ def observation_scaling(low: np.ndarray, high: np.ndarray) -> tuple[np.ndarray, 
     return scale, offset, scaled
 
 
-def _mlp(in_dim: int, hidden: list[int], out_dim: int, activation_fn: type[nn.Module]) -> nn.Sequential:
+def _mlp(in_dim: int, hidden: list[int], out_dim: int, activation_fn: type[nn.Module], layer_norm: bool) -> nn.Sequential:
     layers: list[nn.Module] = []
     for width in hidden:
-        layers += [nn.Linear(in_dim, width), activation_fn()]
+        layers.append(nn.Linear(in_dim, width))
+        if layer_norm:
+            # parameter-free: no learned gain or bias
+            layers.append(nn.LayerNorm(width, elementwise_affine=False))
+        layers.append(activation_fn())
         in_dim = width
     layers.append(nn.Linear(in_dim, out_dim))
     return nn.Sequential(*layers)
+
+
+def sparse_init_(weight: th.Tensor, sparsity: float) -> None:
+    """
+    Sparse initialisation: U(-1/sqrt(fan_in), 1/sqrt(fan_in)), then for each output unit (row) the
+    fraction ``sparsity`` of its input weights (rounded down) set to zero, at random places.
+
+    :param weight: a linear layer's weight, shape (fan_out, fan_in), changed in place
+    :param sparsity: the fraction of zeros per row, in [0, 1)
+    """
+    fan_out, fan_in = weight.shape
+    bound = 1.0 / np.sqrt(fan_in)
+    n_zeros = int(sparsity * fan_in)
+    with th.no_grad():
+        weight.uniform_(-bound, bound)
+        if n_zeros > 0:
+            zeros = th.rand(fan_out, fan_in).argsort(dim=1)[:, :n_zeros]
+            weight.scatter_(1, zeros, 0.0)
 
 
 class OnlineActorCriticPolicy(BasePolicy):
@@ -59,8 +94,9 @@ class OnlineActorCriticPolicy(BasePolicy):
     Separate actor and critic MLPs, each with its own optimiser.
 
     The actor outputs the mean of a Gaussian exploration policy, squashed into the action box
-    (tanh, then affine to [low, high]); its standard deviation is not learned but scheduled by the
-    algorithm (``exploration_std``). The critic outputs the state value V(s).
+    (tanh, then affine to [low, high]) unless ``squash_mean=False``; its standard deviation is
+    scheduled by the algorithm (``exploration_std``), or, with ``learn_std=True``, a second head of
+    the actor: softplus(z(s)) times the box's half range. The critic outputs the state value V(s).
 
     :param observation_space: observation space (a ``Box``)
     :param action_space: action space (a ``Box`` with finite bounds)
@@ -68,17 +104,34 @@ class OnlineActorCriticPolicy(BasePolicy):
     :param critic_lr_schedule: learning-rate schedule of the critic
     :param net_arch: hidden layer widths, ``dict(pi=[...], vf=[...])``, or one list for both
     :param activation_fn: activation function between hidden layers
-    :param normalize_observations: scale each observation dimension with real bounds to [-1, 1]
-        (finite, distinct, within +-``MAX_SCALED_BOUND``; see :func:`observation_scaling`)
-    :param optimizer_class: optimiser class, one instance per network
+    :param normalize_observations: how observations are mapped to the networks' input: True or
+        ``"bounds"``, each dimension with real bounds (finite, distinct, within
+        +-``MAX_SCALED_BOUND``; see :func:`observation_scaling`) to [-1, 1]; ``"running"``, by a running
+        mean and variance that the algorithm updates with every observation (the arithmetic of SB3's
+        ``VecNormalize``: (x - mean) / sqrt(var + 1e-8) clipped to +-10; saved with the model, frozen
+        outside ``learn()``); False or ``"none"``: as they are
+    :param optimizer_class: optimiser class, one instance per network (``torch.optim.Adam`` or
+        :class:`~sb3_tocla.common.obgd.ObGD`, the overshooting-bounded step, or any torch optimiser)
     :param optimizer_kwargs: keyword arguments of the optimiser, without the learning rate; for Adam
         and AdamW they update the defaults ``eps=0.01`` and ``fused=True`` (the latter only when
         neither ``fused`` nor ``foreach`` is given)
-    :param exploration_std: standard deviation used by ``predict(deterministic=False)``
+    :param exploration_std: standard deviation used by ``predict(deterministic=False)`` (unless learned)
     :param fast_updates: train with the compiled kernels of :mod:`sb3_tocla.common.fast_mlp` (the
         :class:`~sb3_tocla.common.learners.CompiledLearner`) when the
         networks and optimisers allow it (an MLP with ReLU or Tanh, ``torch.optim.Adam`` without weight
         decay or amsgrad, on the CPU); False: always use autograd and the optimisers' ``step()``
+    :param layer_norm: layer normalisation without learned parameters after each hidden linear layer,
+        before the activation
+    :param init_sparsity: None: Xavier-uniform weights; a fraction in [0, 1): sparse initialisation of
+        every linear layer, heads included (U(+-1/sqrt(fan_in)), then that fraction of each output
+        unit's input weights set to zero); biases start at 0 either way
+    :param learn_std: the actor learns a state-dependent standard deviation (a softplus head); only
+        for the policy-gradient algorithms (AC, FAC, StreamAC)
+    :param squash_mean: squash the mean into the action box with tanh (True), or map the actor's
+        output to the box affinely, without tanh, and clip the actions (False: a mean that cannot
+        saturate)
+    :param critic_optimizer_kwargs: keyword arguments of the critic's optimiser that differ from
+        ``optimizer_kwargs`` (for example ObGD's ``kappa``)
     """
 
     def __init__(
@@ -89,16 +142,23 @@ class OnlineActorCriticPolicy(BasePolicy):
         critic_lr_schedule: Schedule,
         net_arch: list[int] | dict[str, list[int]] | None = None,
         activation_fn: type[nn.Module] = nn.ReLU,
-        normalize_observations: bool = True,
+        normalize_observations: bool | str = True,
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
         exploration_std: float = 1.0,
         fast_updates: bool = True,
+        layer_norm: bool = False,
+        init_sparsity: float | None = None,
+        learn_std: bool = False,
+        squash_mean: bool = True,
+        critic_optimizer_kwargs: dict[str, Any] | None = None,
     ) -> None:
         if not isinstance(observation_space, spaces.Box) or len(observation_space.shape) != 1:
             raise ValueError(f"observation_space must be a flat Box (shape (n,)), got {observation_space}")
         if optimizer_kwargs is not None and not isinstance(optimizer_kwargs, dict):
             raise ValueError(f"optimizer_kwargs must be None or a dict, got {optimizer_kwargs!r}")
+        if critic_optimizer_kwargs is not None and not isinstance(critic_optimizer_kwargs, dict):
+            raise ValueError(f"critic_optimizer_kwargs must be None or a dict, got {critic_optimizer_kwargs!r}")
         if optimizer_class in (th.optim.Adam, th.optim.AdamW):
             # the fused kernel: the same update as the default one, in one pass over the parameters
             optimizer_kwargs = dict(optimizer_kwargs or {})
@@ -133,41 +193,81 @@ class OnlineActorCriticPolicy(BasePolicy):
             raise ValueError(f"activation_fn must be a torch.nn.Module class such as torch.nn.ReLU, got {activation_fn!r}")
         if not (isinstance(optimizer_class, type) and issubclass(optimizer_class, th.optim.Optimizer)):
             raise ValueError(f"optimizer_class must be a torch.optim.Optimizer class, got {optimizer_class!r}")
-        if not isinstance(fast_updates, bool):
-            raise ValueError(f"fast_updates must be True or False, got {fast_updates!r}")
+        if not any(
+            normalize_observations is v or (isinstance(v, str) and normalize_observations == v)
+            for v in OBSERVATION_NORMALIZATIONS
+        ):
+            raise ValueError(
+                f"normalize_observations must be True, False, 'bounds', 'running' or 'none', got {normalize_observations!r}"
+            )
+        for name, flag in (
+            ("fast_updates", fast_updates),
+            ("layer_norm", layer_norm),
+            ("learn_std", learn_std),
+            ("squash_mean", squash_mean),
+        ):
+            if not isinstance(flag, (bool, np.bool_)):
+                raise ValueError(f"{name} must be True or False, got {flag!r}")
+        if init_sparsity is not None and (
+            isinstance(init_sparsity, (bool, np.bool_))
+            or not isinstance(init_sparsity, (int, float, np.floating, np.integer))
+            or not 0.0 <= init_sparsity < 1.0
+        ):
+            raise ValueError(f"init_sparsity must be None or a number in [0, 1), got {init_sparsity!r}")
         self.net_arch = net_arch
         self.activation_fn = activation_fn
         self.normalize_observations = normalize_observations
         self.exploration_std = exploration_std
-        self.fast_updates = fast_updates
+        self.fast_updates = bool(fast_updates)
+        self.layer_norm = bool(layer_norm)
+        self.init_sparsity = init_sparsity
+        self.learn_std = bool(learn_std)
+        self.squash_mean = bool(squash_mean)
+        self.critic_optimizer_kwargs = critic_optimizer_kwargs
 
         obs_dim = int(observation_space.shape[0])
         act_dim = int(np.prod(action_space.shape))
-        self.actor = _mlp(obs_dim, net_arch["pi"], act_dim, activation_fn)
-        self.critic = _mlp(obs_dim, net_arch["vf"], 1, activation_fn)
+        self.actor = _mlp(obs_dim, net_arch["pi"], act_dim, activation_fn, self.layer_norm)
+        self.critic = _mlp(obs_dim, net_arch["vf"], 1, activation_fn, self.layer_norm)
+        #: the standard deviation head, on the actor's last hidden layer (None: the std is scheduled)
+        self.actor_std = nn.Linear(net_arch["pi"][-1] if net_arch["pi"] else obs_dim, act_dim) if self.learn_std else None
         for module in self.modules():
             if isinstance(module, nn.Linear):
-                nn.init.xavier_uniform_(module.weight)
+                if init_sparsity is None:
+                    nn.init.xavier_uniform_(module.weight)
+                else:
+                    sparse_init_(module.weight, float(init_sparsity))
                 nn.init.zeros_(module.bias)
 
+        #: "bounds", "running" or "none"
+        self.observation_normalization = {True: "bounds", False: "none"}.get(normalize_observations, normalize_observations)  # type: ignore[call-overload]
         scale, offset, scaled = observation_scaling(observation_space.low, observation_space.high)
-        if not normalize_observations:
-            scale, offset, scaled = np.ones_like(scale), np.zeros_like(offset), np.zeros_like(scaled)
-        #: the indices of the observation dimensions passed unscaled although normalize_observations is on
-        self.unscaled_dimensions = np.flatnonzero(~scaled).tolist() if normalize_observations else []
+        if self.observation_normalization != "bounds":
+            scale, offset, scaled = np.ones_like(scale), np.zeros_like(offset), np.ones_like(scaled)
+        #: the indices of the observation dimensions passed unscaled although bound scaling is on
+        self.unscaled_dimensions = np.flatnonzero(~scaled).tolist()
         self.register_buffer("obs_scale", th.as_tensor(scale, dtype=th.float32), persistent=False)
         self.register_buffer("obs_offset", th.as_tensor(offset, dtype=th.float32), persistent=False)
         self.obs_scale_np = scale.astype(np.float32)
         self.obs_offset_np = offset.astype(np.float32)
+        if self.observation_normalization == "running":
+            # saved with the model (persistent buffers), updated by the algorithm during learn()
+            self.register_buffer("obs_mean", th.zeros(obs_dim, dtype=th.float64))
+            self.register_buffer("obs_var", th.ones(obs_dim, dtype=th.float64))
+            self.register_buffer("obs_count", th.tensor(1e-4, dtype=th.float64))
         self.register_buffer("action_low", th.as_tensor(action_space.low, dtype=th.float32), persistent=False)
         half_range = (action_space.high.astype(np.float64) - action_space.low) / 2.0
         self.register_buffer("action_half_range", th.as_tensor(half_range, dtype=th.float32), persistent=False)
+        self.register_buffer("action_high", th.as_tensor(action_space.high, dtype=th.float32), persistent=False)
 
-        self.actor_optimizer = self.optimizer_class(
-            self.actor.parameters(), lr=actor_lr_schedule(1.0), **self.optimizer_kwargs
-        )
+        actor_parameters = list(self.actor.parameters())
+        if self.actor_std is not None:
+            actor_parameters += list(self.actor_std.parameters())
+        self.actor_optimizer = self.optimizer_class(actor_parameters, lr=actor_lr_schedule(1.0), **self.optimizer_kwargs)
         self.critic_optimizer = self.optimizer_class(
-            self.critic.parameters(), lr=critic_lr_schedule(1.0), **self.optimizer_kwargs
+            self.critic.parameters(),
+            lr=critic_lr_schedule(1.0),
+            **{**self.optimizer_kwargs, **(critic_optimizer_kwargs or {})},
         )
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
@@ -181,19 +281,60 @@ class OnlineActorCriticPolicy(BasePolicy):
                 optimizer_kwargs=self.optimizer_kwargs,
                 exploration_std=self.exploration_std,
                 fast_updates=self.fast_updates,
+                layer_norm=self.layer_norm,
+                init_sparsity=self.init_sparsity,
+                learn_std=self.learn_std,
+                squash_mean=self.squash_mean,
+                critic_optimizer_kwargs=self.critic_optimizer_kwargs,
                 actor_lr_schedule=self._dummy_schedule,
                 critic_lr_schedule=self._dummy_schedule,
             )
         )
         return data
 
+    def update_observation_statistics(self, obs: np.ndarray) -> None:
+        """
+        Merge a batch of raw observations into the running statistics (``normalize_observations="running"``).
+
+        :param obs: raw observations, shape (n, obs_dim)
+        """
+        arrays = [self.obs_mean, self.obs_var, self.obs_count]
+        if self.obs_mean.device.type == "cpu":
+            RunningMoments(arrays=tuple(t.numpy() for t in arrays)).update(obs)  # in place, through views
+        else:
+            copies = tuple(t.cpu().numpy() for t in arrays)
+            RunningMoments(arrays=copies).update(obs)
+            for tensor, copy in zip(arrays, copies, strict=True):
+                tensor.copy_(th.as_tensor(copy))
+
     def scale_observation(self, obs: th.Tensor) -> th.Tensor:
-        """Map raw observations to the network input (finite bounds to [-1, 1])."""
+        """Map raw observations to the network input (see ``normalize_observations``)."""
+        if self.observation_normalization == "running":
+            normalized = (obs.double() - self.obs_mean) / th.sqrt(self.obs_var + EPSILON)
+            return normalized.clamp(-CLIP, CLIP).float()
         return obs.float() * self.obs_scale + self.obs_offset
 
+    def _box(self, output: th.Tensor) -> th.Tensor:
+        if self.squash_mean:
+            return self.action_low + (th.tanh(output) + 1.0) * self.action_half_range
+        return self.action_low + (output + 1.0) * self.action_half_range
+
     def actor_mean(self, features: th.Tensor) -> th.Tensor:
-        """The mean action mu(s) inside the action box, from scaled observations."""
-        return self.action_low + (th.tanh(self.actor(features)) + 1.0) * self.action_half_range
+        """The mean action mu(s) (inside the action box when squashed), from scaled observations."""
+        return self._box(self.actor(features))
+
+    def actor_distribution(self, features: th.Tensor) -> tuple[th.Tensor, th.Tensor | None]:
+        """
+        The mean mu(s) and, with ``learn_std``, the standard deviation sigma(s), from scaled observations.
+
+        :param features: scaled observations, shape (n, obs_dim)
+        :return: mu, shape (n, act_dim), and sigma of the same shape (None where it is scheduled)
+        """
+        if self.actor_std is None:
+            return self.actor_mean(features), None
+        hidden = self.actor[:-1](features)
+        std = nn.functional.softplus(self.actor_std(hidden)) * self.action_half_range
+        return self._box(self.actor[-1](hidden)), std
 
     def value(self, features: th.Tensor) -> th.Tensor:
         """The state value V(s), shape (batch,), from scaled observations."""
@@ -203,10 +344,12 @@ class OnlineActorCriticPolicy(BasePolicy):
         return self._predict(obs, deterministic)
 
     def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
-        mean = self.actor_mean(self.scale_observation(observation))  # type: ignore[arg-type]
-        if deterministic:
-            return mean
-        return mean + self.exploration_std * th.randn_like(mean)
+        mean, std = self.actor_distribution(self.scale_observation(observation))  # type: ignore[arg-type]
+        if not deterministic:
+            mean = mean + (self.exploration_std if std is None else std) * th.randn_like(mean)
+        if not self.squash_mean:
+            mean = th.minimum(th.maximum(mean, self.action_low), self.action_high)
+        return mean
 
     def predict_values(self, obs: th.Tensor) -> th.Tensor:
         """V(s) for raw observations, shape (batch,)."""

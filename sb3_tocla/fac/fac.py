@@ -35,11 +35,15 @@ class FAC(ForwardTDCritic, AC):
         K-bounded lambda-return; None derives it: the smallest K with (gamma lambda)^K <= horizon_eta
     :param horizon_eta: the cut-off weight that derives K, in (0, 1)
     :param max_return_horizon: the cap of the derived K
-    :param exploration_std: initial standard deviation sigma of the Gaussian exploration noise
-    :param exploration_decay: per finished episode, sigma <- max(exploration_std_min, sigma * decay)
-    :param exploration_std_min: the floor of sigma
-    :param normalize_observations: scale each observation dimension with real bounds (finite and within
-        +-1e6; larger ones stand for "unbounded") to [-1, 1]
+    :param exploration_std: initial standard deviation sigma of the Gaussian exploration noise (None:
+        the recipe's; the paper's 1.0)
+    :param exploration_decay: per finished episode (or step, see ``exploration_decay_per``),
+        sigma <- max(exploration_std_min, sigma * decay) (None: the recipe's; the paper's 0.9995)
+    :param exploration_std_min: the floor of sigma (None: the recipe's; the paper's 0.1)
+    :param normalize_observations: True or ``"bounds"``: scale each observation dimension with real
+        bounds (finite and within +-1e6; larger ones stand for "unbounded") to [-1, 1]; ``"running"``:
+        by running mean and variance (``VecNormalize``'s arithmetic, saved with the model); False or
+        ``"none"``: as they are (None: the recipe's; the paper's True)
     :param bootstrap_time_limits: at a time-limit truncation, treat the end as terminal, V = 0 (False,
         the default: as the paper's authors' code did, and what learns best on MountainCarContinuous-v0,
         docs/reproduction.md), or bootstrap the critic's target from V(S_T) (True: SB3's convention,
@@ -54,22 +58,28 @@ class FAC(ForwardTDCritic, AC):
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy}
+    # the paper's values (Table III) of the arguments left at None without a recipe
+    _paper_defaults: ClassVar[dict[str, Any]] = dict(
+        actor_learning_rate=1.369217032e-3,
+        critic_learning_rate=1.266006463e-3,
+        td_lambda=0.0413122279,
+    )
 
     def __init__(
         self,
         policy: str | type[OnlineActorCriticPolicy] = "MlpPolicy",
         env: GymEnv | str | None = None,
-        actor_learning_rate: float | Schedule = 1.369217032e-3,
-        critic_learning_rate: float | Schedule = 1.266006463e-3,
+        actor_learning_rate: float | Schedule | None = None,
+        critic_learning_rate: float | Schedule | None = None,
         gamma: float = 0.99,
-        td_lambda: float = 0.0413122279,
+        td_lambda: float | None = None,
         return_horizon: int | None = None,
         horizon_eta: float = 0.01,
         max_return_horizon: int = 50,
-        exploration_std: float = 1.0,
-        exploration_decay: float = 0.9995,
-        exploration_std_min: float = 0.1,
-        normalize_observations: bool = True,
+        exploration_std: float | None = None,
+        exploration_decay: float | None = None,
+        exploration_std_min: float | None = None,
+        normalize_observations: bool | str | None = None,
         bootstrap_time_limits: bool = False,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -78,6 +88,10 @@ class FAC(ForwardTDCritic, AC):
         seed: int | None = None,
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
+        exploration_decay_per: str | None = None,
+        scale_rewards: bool | None = None,
+        entropy_coef: float | None = None,
+        recipe: str | None = None,
     ) -> None:
         super().__init__(
             policy,
@@ -97,6 +111,10 @@ class FAC(ForwardTDCritic, AC):
             seed=seed,
             device=device,
             _init_setup_model=False,
+            exploration_decay_per=exploration_decay_per,
+            scale_rewards=scale_rewards,
+            entropy_coef=entropy_coef,
+            recipe=recipe,
         )
         self._set_forward_td(td_lambda, return_horizon, horizon_eta, max_return_horizon)
         if _init_setup_model:
