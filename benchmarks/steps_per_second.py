@@ -4,9 +4,10 @@ Same 400-300 networks, one torch thread, MountainCarContinuous-v0, through the p
 with each algorithm's defaults. The machines are noisy: every model is timed in several interleaved
 rounds and the table gives the median steps/s and the median of the per-round ratios to A2C.
 ``--autograd`` adds each algorithm with ``fast_updates=False`` (autograd and ``torch.optim.Adam``,
-the path before the compiled updates).
+the path before the compiled updates). ``--recipe`` adds each algorithm with ``recipe="streaming"``
+(128-128 networks with layer norm, ObGD, running normalisation) and StreamAC.
 
-    python benchmarks/steps_per_second.py --steps 3000 --rounds 5 --autograd --output steps_per_second.json
+    python benchmarks/steps_per_second.py --steps 3000 --rounds 5 --autograd --recipe --output steps_per_second.json
 """
 
 from __future__ import annotations
@@ -23,13 +24,13 @@ torch.set_num_threads(1)
 
 from stable_baselines3 import A2C, SAC  # noqa: E402
 
-from sb3_tocla import AC, CACLA, FAC, TOCLA  # noqa: E402
+from sb3_tocla import AC, CACLA, FAC, TOCLA, StreamAC  # noqa: E402
 
 ENV_ID = "MountainCarContinuous-v0"
 NET = [400, 300]
 
 
-def make_models(autograd: bool) -> dict[str, object]:
+def make_models(autograd: bool, recipe: bool = False) -> dict[str, object]:
     models: dict[str, object] = {
         "A2C(n_steps=1)": A2C("MlpPolicy", ENV_ID, n_steps=1, seed=0, policy_kwargs=dict(net_arch=dict(pi=NET, vf=NET))),
         # learning_starts=0: every timed step trains, as ours do
@@ -42,6 +43,10 @@ def make_models(autograd: bool) -> dict[str, object]:
     if autograd:
         for algo in (AC, CACLA, FAC, TOCLA):
             models[f"{algo.__name__} (autograd)"] = algo("MlpPolicy", ENV_ID, seed=0, policy_kwargs=dict(fast_updates=False))
+    if recipe:
+        for algo in (AC, CACLA, FAC, TOCLA):
+            models[f"{algo.__name__} (recipe)"] = algo("MlpPolicy", ENV_ID, seed=0, recipe="streaming")
+        models["StreamAC"] = StreamAC("MlpPolicy", ENV_ID, seed=0)
     return models
 
 
@@ -58,10 +63,13 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=2000, help="steps per timed learn() call")
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--autograd", action="store_true", help="also time each algorithm with fast_updates=False")
+    parser.add_argument(
+        "--recipe", action="store_true", help="also time each algorithm with the streaming recipe, and StreamAC"
+    )
     parser.add_argument("--output", default=None, help="JSON file for the figures")
     args = parser.parse_args()
 
-    models = make_models(args.autograd)
+    models = make_models(args.autograd, args.recipe)
     for model in models.values():  # warm-up: first episode, allocator, Adam state
         model.learn(200)
     rates: dict[str, list[float]] = {name: [] for name in models}
@@ -72,11 +80,11 @@ def main() -> None:
             rates[name].append(args.steps / (time.perf_counter() - start))
     baseline = np.array(rates["A2C(n_steps=1)"])
     rows = []
-    print(f"{'algorithm':20s} {'steps/s':>9s} {'x A2C':>7s}")
+    print(f"{'algorithm':24s} {'steps/s':>9s} {'x A2C':>7s}")
     for name, values in rates.items():
         ratio = float(np.median(np.array(values) / baseline))
         rows.append(dict(algorithm=name, steps_per_second=float(np.median(values)), ratio_to_a2c=ratio, rounds=values))
-        print(f"{name:20s} {np.median(values):9.0f} {ratio:7.2f}")
+        print(f"{name:24s} {np.median(values):9.0f} {ratio:7.2f}")
     if args.output:
         import numba
 
