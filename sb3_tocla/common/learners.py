@@ -239,7 +239,7 @@ class ObGDLearner(AutogradLearner):
     With ``trace_decay`` c > 0 the critic's and the policy-gradient steps use eligibility traces
     e <- c e + grad y (the backward view; one sample per step, zeroed at episode ends).
     Several samples at once (several envs, no traces) take one step on sum_i delta_i grad y_i / m,
-    bounded with the largest |delta_i|.
+    bounded with the largest abs(delta_i).
 
     :param policy: the policy, with :class:`~sb3_tocla.common.obgd.ObGD` as both optimisers
     :param trace_decay: c = gamma * lambda of the traces, 0 for none

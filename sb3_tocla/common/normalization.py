@@ -39,7 +39,7 @@ class RunningMoments:
         """
         Merge a batch of samples (first axis) into the moments.
 
-        :param batch: the samples, shape (n, *shape)
+        :param batch: the samples, shape ``(n, *shape)``
         """
         batch_mean = np.mean(batch, axis=0)
         batch_var = np.var(batch, axis=0)
@@ -56,7 +56,7 @@ class RunningMoments:
         """
         (x - mean) / sqrt(var + 1e-8), clipped to +-10.
 
-        :param x: samples, shape (..., *shape)
+        :param x: samples, shape ``(..., *shape)``
         :return: the normalised samples, float64
         """
         return np.clip((x - self.mean) / np.sqrt(self.var + EPSILON), -CLIP, CLIP)

@@ -21,7 +21,7 @@ class ObGD(th.optim.Optimizer):
     :meth:`step_toward` takes delta. With trace decay c (gamma * lambda, 0 for none)::
 
         e <- c e + grad y                       (e = grad y when c = 0)
-        M = alpha * kappa * max(|delta|, 1) * ||e||_1       (L1 norm over every parameter)
+        M = alpha * kappa * max(abs(delta), 1) * ||e||_1       (L1 norm over every parameter)
         theta <- theta + s * delta * e,  s = alpha / M if M > 1 else alpha
 
     (:func:`~sb3_tocla.common.step_bounds.obgd_step_size`). For a squared-error loss
