@@ -604,6 +604,12 @@ BAD_POLICY_ARGUMENTS = [
 ]
 
 
+@pytest.mark.parametrize("algo", [CACLA, TOCLA], ids=lambda a: a.__name__)
+def test_learned_std_is_refused_for_the_cacla_rule(algo):
+    with pytest.raises(ValueError, match="learn_std"):
+        algo("MlpPolicy", move_env(), policy_kwargs=dict(learn_std=True))
+
+
 @pytest.mark.parametrize(("name", "value"), BAD_POLICY_ARGUMENTS)
 def test_bad_policy_arguments_are_refused_by_name(name, value):
     with pytest.raises(ValueError, match=name):

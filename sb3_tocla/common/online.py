@@ -334,6 +334,11 @@ class OnlineActorCritic(BaseAlgorithm):
             **self.policy_kwargs,
         )
         self.policy = self.policy.to(self.device)
+        if self.policy.learn_std and self._actor_learns_from != "sampled":
+            raise ValueError(
+                f"policy_kwargs learn_std=True needs a policy-gradient actor (AC, FAC, StreamAC): {type(self).__name__}'s "
+                "actor rule has no gradient for sigma; schedule it with exploration_std and exploration_decay instead"
+            )
         if self.policy.unscaled_dimensions and self.verbose >= 1:
             print(
                 f"{type(self).__name__}: observation dimensions {self.policy.unscaled_dimensions} are not scaled: "
