@@ -214,3 +214,159 @@ def test_scheduled_learning_rates_match_the_autograd_reference():
     reference.learn(300)
     _assert_same_parameters(reference.policy, fast.policy)
     assert fast.policy.actor_optimizer.param_groups[0]["lr"] < 2e-4
+
+
+# The compiled ObGD learner of the streaming recipe (sb3_tocla.common.fast_recipe) against ObGDLearner:
+# the same calls on two copies of one policy. The kernels sum dot products, layer-norm moments and L1
+# norms in another order than torch, so results differ by float32 roundings (~1e-7 relative per
+# step, relative to the size of the terms summed: an element that is a small difference of large
+# terms, as a trace's, differs by ~1e-7 of those terms). Tolerances: rtol 1e-4, and atol 1e-6 times
+# the array's largest magnitude (at least 1). A wrong gradient, trace or step size moves the
+# parameters by ObGD's step, ~1e-2 here, and fails.
+RECIPE_RTOL, RECIPE_ATOL = 1e-4, 1e-6
+
+
+def _recipe_policy(learn_std: bool, squash_mean: bool, normalization: str, seed: int = 0, **overrides):
+    from sb3_tocla.common.policies import OnlineActorCriticPolicy
+    from sb3_tocla.common.recipes import recipe_policy_kwargs
+
+    th.manual_seed(seed)
+    settings = dict(squash_mean=squash_mean, normalize_observations=normalization, **overrides)
+    observation_space = gym.spaces.Box(-2.0, 3.0, (5,), np.float32)
+    action_space = gym.spaces.Box(np.array([-1.0, 0.0, -2.0], np.float32), np.array([1.0, 2.0, 0.5], np.float32))
+    return OnlineActorCriticPolicy(
+        observation_space,
+        action_space,
+        lambda _: 1.0,
+        lambda _: 1.0,
+        **recipe_policy_kwargs("streaming", learn_std, settings),
+    )
+
+
+def _assert_close(actual, expected, what: str) -> None:
+    atol = RECIPE_ATOL * max(1.0, float(np.max(np.abs(expected), initial=0.0)))
+    np.testing.assert_allclose(actual, expected, rtol=RECIPE_RTOL, atol=atol, err_msg=what)
+
+
+def _assert_same_recipe_state(reference, compiled) -> None:
+    for (name, a), (_, b) in zip(reference.named_parameters(), compiled.named_parameters(), strict=True):
+        _assert_close(b.detach().numpy(), a.detach().numpy(), name)
+    for optimizer in ("actor_optimizer", "critic_optimizer"):
+        state_a = getattr(reference, optimizer).state_dict()["state"]
+        state_b = getattr(compiled, optimizer).state_dict()["state"]
+        # the traces are ObGD's own state, created where ObGD creates them
+        assert sorted(state_b) == sorted(state_a), optimizer
+        for key in state_a:
+            assert sorted(state_b[key]) == sorted(state_a[key]) == ["trace"]
+            _assert_close(state_b[key]["trace"].numpy(), state_a[key]["trace"].numpy(), f"{optimizer} trace {key}")
+
+
+# learning rate 1 (the recipe's): ObGD's bound is active at every step, and the step does not
+# depend on the size of the gradient; 1e-4: it is not, and the step does
+@pytest.mark.parametrize("learning_rate", [1.0, 1e-4])
+@pytest.mark.parametrize("trace_decay, n", [(0.792, 1), (0.0, 1), (0.0, 3)])
+@pytest.mark.parametrize("normalization", ["running", "bounds"])
+@pytest.mark.parametrize("squash_mean", [False, True])
+@pytest.mark.parametrize("learn_std", [True, False])
+def test_recipe_kernels_match_obgd_learner(learn_std, squash_mean, normalization, trace_decay, n, learning_rate):
+    from sb3_tocla.common.fast_recipe import CompiledObGDLearner, compiled_obgd_unsupported_reason
+    from sb3_tocla.common.learners import ObGDLearner
+
+    reference_policy = _recipe_policy(learn_std, squash_mean, normalization)
+    compiled_policy = copy.deepcopy(reference_policy)
+    assert compiled_obgd_unsupported_reason(compiled_policy) is None
+    reference = ObGDLearner(reference_policy, trace_decay)
+    compiled = CompiledObGDLearner(compiled_policy, trace_decay)
+    for learner in (reference, compiled):
+        learner.set_learning_rates(learning_rate, learning_rate)
+    rng = np.random.default_rng([learn_std, squash_mean, normalization == "running", int(trace_decay * 1000), n])
+    # several samples: float64 observations (the running normalisation takes them as they are)
+    dtype = np.float32 if n == 1 else np.float64
+    obs = rng.uniform(-2.0, 3.0, (n, 5)).astype(dtype)
+    with flush_denormals():
+        for step in range(50):
+            mean, finite = reference.means(obs)
+            fast_mean, fast_finite = compiled.means(obs)
+            assert finite and fast_finite and fast_mean.dtype == np.float32
+            _assert_close(fast_mean, mean, f"means, step {step}")
+            if learn_std:
+                _assert_close(compiled.stds, reference.stds, f"stds, step {step}")
+            stds = reference.stds if learn_std else np.full((n, 3), 0.4, np.float32)
+            actions = (mean + stds * rng.normal(size=mean.shape)).astype(np.float32)
+            next_obs = rng.uniform(-2.0, 3.0, (n, 5)).astype(dtype)
+            if normalization == "running":
+                for policy in (reference_policy, compiled_policy):
+                    policy.update_observation_statistics(next_obs)
+            batch = np.concatenate([next_obs, obs])
+            values, _ = reference.values(batch)
+            fast_values, fast_finite = compiled.values(batch)
+            assert fast_finite and fast_values.dtype == np.float64
+            _assert_close(fast_values, values, f"values, step {step}")
+            targets = rng.normal(size=n) + 0.9 * values[:n]
+            critic_values = reference.critic_step(obs, targets)
+            _assert_close(compiled.critic_step(obs, targets), critic_values, f"critic_step, step {step}")
+            denominator = n + (step % 4 == 3 and n > 1)
+            if step % 3 == 2:
+                # CACLA's step toward the actions (one of them the mean itself: distance 0, no part in the step)
+                weights = rng.uniform(0.2, 2.0, n)
+                if n > 1:
+                    actions[1] = mean[1]
+                loss = reference.actor_step(obs, actions, weights, denominator)
+                fast_loss = compiled.actor_step(obs, actions, weights, denominator)
+            else:
+                advantages = targets - critic_values
+                scheduled = np.full(n, 0.4)
+                loss = reference.score_step(obs, actions, advantages, scheduled, 0.01, denominator)
+                fast_loss = compiled.score_step(obs, actions, advantages, scheduled, 0.01, denominator)
+            _assert_close(fast_loss, loss, f"actor loss, step {step}")
+            if step % 10 == 9:
+                _assert_same_recipe_state(reference_policy, compiled_policy)
+                reference.episode_ended()
+                compiled.episode_ended()
+            obs = next_obs
+        _assert_same_recipe_state(reference_policy, compiled_policy)
+    # the policy's own forward pass agrees with the kernels'
+    mean, _ = compiled.means(obs)
+    with th.no_grad():
+        expected = compiled_policy.actor_distribution(compiled_policy.scale_observation(th.as_tensor(obs)))[0]
+    _assert_close(mean, expected.numpy(), "means after training")
+
+
+def test_recipe_kernels_refuse_traces_with_several_samples():
+    from sb3_tocla.common.fast_recipe import CompiledObGDLearner
+    from sb3_tocla.common.learners import ObGDLearner
+
+    policy = _recipe_policy(True, False, "running")
+    obs = np.ones((2, 5), np.float32)
+    for learner in (ObGDLearner(copy.deepcopy(policy), 0.5), CompiledObGDLearner(copy.deepcopy(policy), 0.5)):
+        before = [p.detach().clone() for p in learner.policy.parameters()]
+        with pytest.raises(ValueError, match="one env"):
+            learner.critic_step(obs, np.array([1.0, -1.0]))
+        with pytest.raises(ValueError, match="one env"):
+            learner.score_step(obs, np.zeros((2, 3), np.float32), np.array([1.0, -1.0]), np.ones(2), 0.01, 2)
+        assert all(th.equal(a, b) for a, b in zip(before, learner.policy.parameters(), strict=True))
+        assert all("trace" not in s for s in learner.policy.actor_optimizer.state.values())
+
+
+def test_recipe_kernels_name_what_they_do_not_support():
+    from sb3_tocla.common.fast_recipe import CompiledObGDLearner, compiled_obgd_unsupported_reason
+
+    assert compiled_obgd_unsupported_reason(_recipe_policy(True, False, "running")) is None
+    # also without layer normalisation, with ReLU or Tanh
+    assert (
+        compiled_obgd_unsupported_reason(_recipe_policy(False, True, "none", layer_norm=False, activation_fn=nn.Tanh)) is None
+    )
+    policy = _recipe_policy(True, False, "running")
+    policy.critic.double()
+    assert "float32" in compiled_obgd_unsupported_reason(policy)
+    with pytest.raises(ValueError, match="float32"):
+        CompiledObGDLearner(policy)
+    policy = _recipe_policy(True, False, "running")
+    policy.actor[2] = nn.Tanh()  # the first hidden layer's LeakyReLU
+    assert "activation" in compiled_obgd_unsupported_reason(policy)
+    policy = _recipe_policy(True, False, "running", activation_fn=nn.ELU)
+    assert "activation" in compiled_obgd_unsupported_reason(policy)
+    policy = _recipe_policy(
+        True, False, "running", optimizer_class=th.optim.Adam, optimizer_kwargs={}, critic_optimizer_kwargs={}
+    )
+    assert "ObGD" in compiled_obgd_unsupported_reason(policy)

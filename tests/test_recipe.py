@@ -196,8 +196,13 @@ def test_obgd_cacla_step_moves_the_mean_toward_the_action_without_overshooting()
 
 
 def test_make_learner_chooses_obgd_and_refuses_mixed_or_trace_without_obgd():
+    from sb3_tocla.common.fast_recipe import CompiledObGDLearner
+
     policy = make_policy(optimizer_class=ObGD)
-    assert type(make_learner(policy)[0]) is ObGDLearner
+    learner, reason = make_learner(policy)
+    assert type(learner) is CompiledObGDLearner and reason is None
+    learner, reason = make_learner(make_policy(optimizer_class=ObGD, fast_updates=False))
+    assert type(learner) is ObGDLearner and reason == "fast_updates is False"
     policy.critic_optimizer = th.optim.Adam(policy.critic.parameters())
     with pytest.raises(ValueError, match="ObGD must be the optimiser of both"):
         make_learner(policy)

@@ -9,7 +9,9 @@ says *how*, on the policy's own parameters and optimisers:
 - :class:`CompiledLearner`: the numba kernels of :mod:`sb3_tocla.common.fast_mlp`, one call for the
   forward pass, the backward pass and Adam's step, on the same tensors;
 - :class:`ObGDLearner`: autograd and the overshooting-bounded step of
-  :class:`~sb3_tocla.common.obgd.ObGD`, with eligibility traces for the backward view.
+  :class:`~sb3_tocla.common.obgd.ObGD`, with eligibility traces for the backward view, and its
+  compiled twin :class:`~sb3_tocla.common.fast_recipe.CompiledObGDLearner` (the streaming recipe's
+  networks: layer norm, LeakyReLU, a learned sigma).
 
 :func:`make_learner` chooses between them once, when ``learn()`` starts. Both take raw
 observations (the policy's scaling is applied inside) and never step on a non-finite loss; the loop
@@ -375,8 +377,8 @@ def compiled_unsupported_reason(policy: OnlineActorCriticPolicy) -> str | None:
 
 def make_learner(policy: OnlineActorCriticPolicy, trace_decay: float = 0.0) -> tuple[Learner, str | None]:
     """
-    The ObGD learner for ObGD optimisers, else the compiled learner where the policy allows it,
-    else the autograd one.
+    For ObGD optimisers the compiled ObGD learner where the policy allows it, else the autograd ObGD
+    one; for the others the compiled learner where the policy allows it, else the autograd one.
 
     Call it again after the parameters or optimiser states were replaced (load, ``set_parameters``):
     the compiled learner holds views of them.
@@ -389,7 +391,11 @@ def make_learner(policy: OnlineActorCriticPolicy, trace_decay: float = 0.0) -> t
     if any(obgd):
         if not all(obgd):
             raise ValueError("optimizer_class: ObGD must be the optimiser of both networks")
-        return ObGDLearner(policy, trace_decay), "the optimiser is ObGD"
+        # imported here: the compiled ObGD learner builds on ObGDLearner, in this module
+        from sb3_tocla.common.fast_recipe import CompiledObGDLearner, compiled_obgd_unsupported_reason
+
+        reason = compiled_obgd_unsupported_reason(policy)
+        return (ObGDLearner(policy, trace_decay) if reason is not None else CompiledObGDLearner(policy, trace_decay)), reason
     if trace_decay > 0.0:
         raise ValueError("eligibility traces need ObGD as the optimiser (policy_kwargs optimizer_class=ObGD)")
     reason = compiled_unsupported_reason(policy)

@@ -58,7 +58,9 @@ def observation_scaling(low: np.ndarray, high: np.ndarray) -> tuple[np.ndarray, 
     return scale, offset, scaled
 
 
-def _mlp(in_dim: int, hidden: list[int], out_dim: int, activation_fn: type[nn.Module], layer_norm: bool) -> nn.Sequential:
+def _mlp(
+    in_dim: int, hidden: list[int], out_dim: int, activation_fn: type[nn.Module], layer_norm: bool = False
+) -> nn.Sequential:
     layers: list[nn.Module] = []
     for width in hidden:
         layers.append(nn.Linear(in_dim, width))

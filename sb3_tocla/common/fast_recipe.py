@@ -1,0 +1,1167 @@
+"""The updates of :class:`~sb3_tocla.common.learners.ObGDLearner`, hand-written and compiled with numba.
+
+The streaming recipe trains one sample at a time: each update is a forward pass, the gradient of
+one output (V(S), u . mu(S) or log pi(A | S) with the entropy term), an eligibility trace and the
+overshooting-bounded step of :class:`~sb3_tocla.common.obgd.ObGD`. Autograd, ``nn.Module`` calls
+and the optimiser's Python loop cost far more than this arithmetic; these kernels do each of the
+learner's calls in one compiled call:
+
+- the forward pass keeps each layer's linear output, its layer normalisation (mean, 1 / std) and
+  its activation, from which the backward pass follows;
+- the backward pass walks the layers from the top; for each weight it forms the gradient (one
+  outer product per sample), folds it into the trace e <- c e + grad y (or takes grad y when there
+  is no trace) and sums |e| for the bound; once the L1 norm over the whole network is known, the
+  step theta <- theta + s delta e is one more pass (without a trace the gradient is formed again
+  instead of stored: for one sample ||g h^T||_1 = ||g||_1 ||h||_1).
+
+They read and write the torch tensors in place, through numpy views: the networks' parameters and
+the traces in ObGD's state (``state[p]["trace"]``, created as ObGD creates them), so ``predict``,
+save/load and autograd see the same model. Arithmetic is float32 as torch's (no fast-math; the
+parameter update is a fused multiply-add, as torch's ``add_(t, alpha=...)``), with the sums of the
+dot products, of the layer norm's moments and of the L1 norm in another order than torch's (the dot
+products and L1 sums as explicit 8-lane vector code, in one fixed order): results agree to float32
+rounding, not bit for bit. ``tests/test_fast_mlp.py`` checks them against
+:class:`~sb3_tocla.common.learners.ObGDLearner` step by step. A call passes its network's arrays and
+settings as one numba struct (a "bundle", built once per batch size), which keeps the cost of a
+call's arguments below that of a small network's arithmetic.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+import torch as th
+from llvmlite import ir
+from numba.core import cgutils, types
+from numba.experimental import structref
+from numba.extending import intrinsic
+from torch import nn
+
+from sb3_tocla.common.learners import ObGDLearner
+from sb3_tocla.common.normalization import CLIP, EPSILON
+from sb3_tocla.common.obgd import ObGD
+from sb3_tocla.common.policies import OnlineActorCriticPolicy
+
+__all__ = ["RECIPE_ACTIVATIONS", "CompiledObGDLearner", "compiled_obgd_unsupported_reason"]
+
+# no fast-math: equality with torch matters more than vectorised reductions (the kernels sum in
+# several lanes by hand instead); error_model="numpy": x / 0 is inf or NaN, as in torch
+_JIT = dict(cache=True, fastmath=False, error_model="numpy", nogil=True)
+
+#: activation classes the kernels implement, and their codes
+RECIPE_ACTIVATIONS: dict[type[nn.Module], int] = {nn.ReLU: 0, nn.Tanh: 1, nn.LeakyReLU: 2}
+# how a layer's weight gradient is formed: folded into a trace (one sample), an outer product
+# formed again where needed (one sample, no trace), a sum of outer products (several samples)
+_TRACE, _OUTER, _BATCH = 0, 1, 2
+# what a step kernel reports
+_NO_STEP, _STEPPED, _TRACES_NEED_ONE_SAMPLE, _INVALID_NORMAL = 0, 1, 2, 3
+_LOG_SQRT_2PI = float(np.log(np.sqrt(2.0 * np.pi)))
+_ENTROPY_CONSTANT = 0.5 + 0.5 * float(np.log(2.0 * np.pi))
+
+
+@intrinsic
+def _fma(typingctx, a, b, c):  # pragma: no cover - compiled
+    """a * b + c rounded once (as torch's ``add_(t, alpha=...)``, which is a fused multiply-add)."""
+    if not all(isinstance(t, types.Float) and t.bitwidth == 32 for t in (a, b, c)):
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.fma(*args)
+
+    return types.float32(types.float32, types.float32, types.float32), codegen
+
+
+# The dot products and L1 sums are written as explicit vector code: without fast-math the compiler
+# may not reorder a float sum, so it would leave them scalar. Each keeps _LANES partial sums (lane k
+# sums the elements k, k + _LANES, ... in order), adds them pairwise, then the remaining elements in
+# order: one fixed order, on any CPU.
+_LANES = 8
+_F32 = ir.FloatType()
+_VECTOR = ir.VectorType(_F32, _LANES)
+
+
+def _is_row(t: types.Type) -> bool:
+    return isinstance(t, types.Array) and t.dtype == types.float32 and t.ndim == 1 and t.layout == "C"
+
+
+def _vector_op(builder: ir.IRBuilder, name: str, n_args: int) -> ir.Function:
+    function_type = ir.FunctionType(_VECTOR, [_VECTOR] * n_args)
+    return cgutils.get_or_insert_function(builder.module, function_type, f"llvm.{name}.v{_LANES}f32")
+
+
+def _splat(builder: ir.IRBuilder, value: ir.Value) -> ir.Value:
+    vector = ir.Constant(_VECTOR, ir.Undefined)
+    for k in range(_LANES):
+        vector = builder.insert_element(vector, value, ir.Constant(ir.IntType(32), k))
+    return vector
+
+
+def _lane_sum(builder: ir.IRBuilder, vector: ir.Value) -> ir.Value:
+    lanes = [builder.extract_element(vector, ir.Constant(ir.IntType(32), k)) for k in range(_LANES)]
+    while len(lanes) > 1:
+        lanes = [builder.fadd(lanes[k], lanes[k + 1]) for k in range(0, len(lanes), 2)]
+    return lanes[0]
+
+
+def _lane_loops(builder: ir.IRBuilder, n: ir.Value, block, between, element) -> None:
+    """``block(j)`` for j = 0, _LANES, ... while j + _LANES <= n, then ``between()``, then ``element(j)`` for the rest."""
+    step = ir.Constant(n.type, _LANES)
+    blocks = builder.sdiv(n, step)
+    with cgutils.for_range(builder, blocks) as loop:
+        block(builder.mul(loop.index, step))
+    between()
+    with cgutils.for_range_slice(builder, builder.mul(blocks, step), n, ir.Constant(n.type, 1), inc=True) as (j, _):
+        element(j)
+
+
+def _vector_pointer(builder: ir.IRBuilder, pointer: ir.Value, j: ir.Value) -> ir.Value:
+    return builder.bitcast(builder.gep(pointer, [j]), _VECTOR.as_pointer())
+
+
+def _data(context, builder, array_type: types.Array, array: ir.Value) -> ir.Value:
+    return context.make_array(array_type)(context, builder, array).data
+
+
+@intrinsic
+def _vdot(typingctx, a, b, n):  # pragma: no cover - compiled
+    """sum_j a[j] b[j] over the first n elements, in float32 with fused multiply-adds (see _LANES)."""
+    if not (_is_row(a) and _is_row(b) and isinstance(n, types.Integer)):
+        return None
+
+    def codegen(context, builder, signature, args):
+        x, y = (_data(context, builder, t, v) for t, v in zip(signature.args[:2], args[:2], strict=True))
+        fma = _vector_op(builder, "fma", 3)
+        lanes = cgutils.alloca_once_value(builder, ir.Constant(_VECTOR, None))
+        total = cgutils.alloca_once_value(builder, ir.Constant(_F32, 0.0))
+
+        def block(j):
+            vx = builder.load(_vector_pointer(builder, x, j), align=4)
+            vy = builder.load(_vector_pointer(builder, y, j), align=4)
+            builder.store(builder.call(fma, [vx, vy, builder.load(lanes)]), lanes)
+
+        def element(j):
+            xj, yj = builder.load(builder.gep(x, [j])), builder.load(builder.gep(y, [j]))
+            builder.store(builder.fma(xj, yj, builder.load(total)), total)
+
+        _lane_loops(builder, args[2], block, lambda: builder.store(_lane_sum(builder, builder.load(lanes)), total), element)
+        return builder.load(total)
+
+    return types.float32(a, b, n), codegen
+
+
+def _abs_sum_codegen(builder: ir.IRBuilder, n: ir.Value, vector_at, value_at) -> ir.Value:
+    """sum |v| in float64 from float32 lanes, v the vectors ``vector_at(j)`` and then the values ``value_at(j)``."""
+    fabs = _vector_op(builder, "fabs", 1)
+    lanes = cgutils.alloca_once_value(builder, ir.Constant(_VECTOR, None))
+    total = cgutils.alloca_once_value(builder, ir.Constant(ir.DoubleType(), 0.0))
+
+    def block(j):
+        builder.store(builder.fadd(builder.load(lanes), builder.call(fabs, [vector_at(j)])), lanes)
+
+    def element(j):
+        magnitude = builder.fpext(
+            builder.call(builder.module.declare_intrinsic("llvm.fabs", [_F32]), [value_at(j)]), ir.DoubleType()
+        )
+        builder.store(builder.fadd(builder.load(total), magnitude), total)
+
+    def between():
+        builder.store(builder.fpext(_lane_sum(builder, builder.load(lanes)), ir.DoubleType()), total)
+
+    _lane_loops(builder, n, block, between, element)
+    return builder.load(total)
+
+
+@intrinsic
+def _vabs_sum(typingctx, a, n):  # pragma: no cover - compiled
+    """sum_j |a[j]| over the first n elements, in float64 from float32 lanes (see _LANES)."""
+    if not (_is_row(a) and isinstance(n, types.Integer)):
+        return None
+
+    def codegen(context, builder, signature, args):
+        x = _data(context, builder, signature.args[0], args[0])
+        return _abs_sum_codegen(
+            builder,
+            args[1],
+            lambda j: builder.load(_vector_pointer(builder, x, j), align=4),
+            lambda j: builder.load(builder.gep(x, [j])),
+        )
+
+    return types.float64(a, n), codegen
+
+
+@intrinsic
+def _vtrace(typingctx, e, h, g, decay, n):  # pragma: no cover - compiled
+    """
+    e[j] <- e[j] * decay + g * h[j] (ObGD's ``trace.mul_(decay).add_(grad)``, grad = g h) for the first
+    n elements, and sum_j |e[j]| afterwards, as :func:`_vabs_sum`.
+    """
+    if not (_is_row(e) and _is_row(h) and g == types.float32 and decay == types.float32 and isinstance(n, types.Integer)):
+        return None
+
+    def codegen(context, builder, signature, args):
+        x = _data(context, builder, signature.args[0], args[0])
+        y = _data(context, builder, signature.args[1], args[1])
+        g_value, decay_value = args[2], args[3]
+        g_vector, decay_vector = _splat(builder, g_value), _splat(builder, decay_value)
+
+        def vector_at(j):
+            pointer = _vector_pointer(builder, x, j)
+            old = builder.load(pointer, align=4)
+            gradient = builder.fmul(g_vector, builder.load(_vector_pointer(builder, y, j), align=4))
+            new = builder.fadd(builder.fmul(old, decay_vector), gradient)
+            builder.store(new, pointer, align=4)
+            return new
+
+        def value_at(j):
+            pointer = builder.gep(x, [j])
+            gradient = builder.fmul(g_value, builder.load(builder.gep(y, [j])))
+            new = builder.fadd(builder.fmul(builder.load(pointer), decay_value), gradient)
+            builder.store(new, pointer)
+            return new
+
+        return _abs_sum_codegen(builder, args[4], vector_at, value_at)
+
+    return types.float64(e, h, g, decay, n), codegen
+
+
+@numba.njit(**_JIT)
+def _features(obs, mode, scale, offset, mean, var, out):  # pragma: no cover - compiled
+    """The policy's ``scale_observation``: x * scale + offset in float32, or the running statistics' clipped z-score."""
+    clip = CLIP
+    for s in range(obs.shape[0]):
+        for j in range(obs.shape[1]):
+            if mode == 1:
+                z = (np.float64(obs[s, j]) - mean[j]) / np.sqrt(var[j] + EPSILON)
+                if z > clip:
+                    z = clip
+                elif z < -clip:
+                    z = -clip
+                out[s, j] = np.float32(z)
+            else:
+                out[s, j] = np.float32(obs[s, j]) * scale[j] + offset[j]
+
+
+@numba.njit(**_JIT)
+def _activate(x, activation, slope):  # pragma: no cover - compiled
+    if activation == 1:
+        return np.tanh(x)
+    if activation == 2:
+        return x if x > 0.0 else x * slope
+    return np.float32(0.0) if x < 0.0 else x  # as torch's ReLU: NaN stays NaN
+
+
+@numba.njit(**_JIT)
+def _linear(w, b, x, out, n):  # pragma: no cover - compiled
+    n_out, n_in = w.shape
+    for s in range(n):
+        for i in range(n_out):
+            out[s, i] = _vdot(w[i], x[s], n_in) + b[i]
+
+
+@numba.njit(**_JIT)
+def _forward(ws, bs, layer_norm, eps, activation, slope, acts, pres, xhats, stats, n):  # pragma: no cover - compiled
+    """
+    Fill ``acts`` (``acts[0]``, the features, given) with every layer's output; ``pres`` with the hidden
+    layers' linear outputs, ``xhats`` with their normalised values, ``stats`` with their mean and 1 / std.
+    """
+    n_layers = len(ws)
+    for layer in range(n_layers - 1):
+        pre = pres[layer]
+        xhat = xhats[layer]
+        out = acts[layer + 1]
+        _linear(ws[layer], bs[layer], acts[layer], pre, n)
+        width = pre.shape[1]
+        for s in range(n):
+            if layer_norm:
+                # torch's LayerNorm: mean and biased variance over the layer, in float32 (summed in float64 here)
+                m = 0.0
+                for i in range(width):
+                    m += pre[s, i]
+                m /= width
+                v = 0.0
+                for i in range(width):
+                    d = pre[s, i] - m
+                    v += d * d
+                mean32 = np.float32(m)
+                rstd = np.float32(1.0) / np.sqrt(np.float32(v / width) + eps)
+                stats[layer, s, 0] = mean32
+                stats[layer, s, 1] = rstd
+                for i in range(width):
+                    xhat[s, i] = (pre[s, i] - mean32) * rstd
+                for i in range(width):
+                    out[s, i] = _activate(xhat[s, i], activation, slope)
+            else:
+                for i in range(width):
+                    out[s, i] = _activate(pre[s, i], activation, slope)
+    _linear(ws[n_layers - 1], bs[n_layers - 1], acts[n_layers - 1], acts[n_layers], n)
+
+
+@numba.njit(**_JIT)
+def _propagate(w, g, dh, n, accumulate):  # pragma: no cover - compiled
+    """dh (+)= g @ w: the gradient of a layer's input from its output's (axpy rows, fused multiply-adds)."""
+    n_out, n_in = w.shape
+    for s in range(n):
+        if not accumulate:
+            for j in range(n_in):
+                dh[s, j] = np.float32(0.0)
+        for i in range(n_out):
+            gi = g[s, i]
+            for j in range(n_in):
+                dh[s, j] = _fma(gi, w[i, j], dh[s, j])
+
+
+@numba.njit(**_JIT)
+def _grad_row(g, h, n, i, row, n_in):  # pragma: no cover - compiled
+    """Row i of the weight gradient g^T h over n samples, into row[0]."""
+    gi = g[0, i]
+    for j in range(n_in):
+        row[0, j] = gi * h[0, j]
+    for s in range(1, n):
+        gi = g[s, i]
+        for j in range(n_in):
+            row[0, j] = _fma(gi, h[s, j], row[0, j])
+
+
+@numba.njit(**_JIT)
+def _bias_grad(g, n, i):  # pragma: no cover - compiled
+    total = g[0, i]
+    for s in range(1, n):
+        total += g[s, i]
+    return total
+
+
+@numba.njit(**_JIT)
+def _layer_l1(w, g, h, n, mode, ew, eb, decay, row):  # pragma: no cover - compiled
+    """
+    The L1 norms of one linear layer's weight and bias traces (mode ``_TRACE``: e <- decay e + grad first)
+    or gradients (``_OUTER``, ``_BATCH``), each rounded to float32 as torch's ``abs().sum()``.
+    """
+    n_out, n_in = w.shape
+    if mode == _OUTER:
+        sum_g = 0.0
+        for i in range(n_out):
+            sum_g += abs(g[0, i])
+        return np.float32(sum_g * _vabs_sum(h[0], n_in)), np.float32(sum_g)
+    l1_w = 0.0
+    l1_b = 0.0
+    for i in range(n_out):
+        if mode == _TRACE:
+            gi = g[0, i]
+            l1_w += _vtrace(ew[i], h[0], gi, decay, n_in)
+            eb[i] = eb[i] * decay + gi
+            l1_b += abs(eb[i])
+        else:
+            _grad_row(g, h, n, i, row, n_in)
+            l1_w += _vabs_sum(row[0], n_in)
+            l1_b += abs(_bias_grad(g, n, i))
+    return np.float32(l1_w), np.float32(l1_b)
+
+
+@numba.njit(**_JIT)
+def _layer_step(w, b, g, h, n, mode, ew, eb, alpha, row):  # pragma: no cover - compiled
+    """theta <- theta + alpha e (ObGD's ``p.add_(trace, alpha=...)``, one rounding) for one linear layer."""
+    n_out, n_in = w.shape
+    for i in range(n_out):
+        if mode == _TRACE:
+            for j in range(n_in):
+                w[i, j] = _fma(ew[i, j], alpha, w[i, j])
+            b[i] = _fma(eb[i], alpha, b[i])
+        elif mode == _OUTER:
+            gi = g[0, i]
+            for j in range(n_in):
+                w[i, j] = _fma(gi * h[0, j], alpha, w[i, j])
+            b[i] = _fma(gi, alpha, b[i])
+        else:
+            _grad_row(g, h, n, i, row, n_in)
+            for j in range(n_in):
+                w[i, j] = _fma(row[0, j], alpha, w[i, j])
+            b[i] = _fma(_bias_grad(g, n, i), alpha, b[i])
+
+
+@numba.njit(**_JIT)
+def _backward(
+    ws, layer_norm, activation, slope, acts, pres, xhats, stats, gs, dh, n, mode, ews, ebs, decay, l1s,
+    has_head, head_w, head_g, dh_head,
+):  # fmt: skip  # pragma: no cover - compiled
+    """
+    From ``gs[-1]`` (d y / d the output layer's output), and ``head_g`` for the standard deviation head
+    on the last hidden layer: fill ``gs`` (d y / d each layer's linear output), the traces (mode
+    ``_TRACE``) and ``l1s`` (the L1 norm of each weight and bias, in parameter order).
+    """
+    n_layers = len(ws)
+    row = dh[:1]
+    for layer in range(n_layers - 1, -1, -1):
+        w = ws[layer]
+        g = gs[layer]
+        l1s[2 * layer], l1s[2 * layer + 1] = _layer_l1(w, g, acts[layer], n, mode, ews[layer], ebs[layer], decay, row)
+        if layer == 0:
+            break
+        _propagate(w, g, dh, n, False)
+        if has_head and layer == n_layers - 1:
+            # autograd sums the two heads' gradients of the last hidden layer
+            _propagate(head_w, head_g, dh_head, n, False)
+            width = w.shape[1]
+            for s in range(n):
+                for j in range(width):
+                    dh[s, j] += dh_head[s, j]
+        below = gs[layer - 1]
+        pre = pres[layer - 1]
+        xhat = xhats[layer - 1]
+        out = acts[layer]
+        width = pre.shape[1]
+        for s in range(n):
+            # through the activation (torch's backward formulas)
+            for j in range(width):
+                d = dh[s, j]
+                if activation == 1:
+                    y = out[s, j]
+                    d = d * (np.float32(1.0) - y * y)
+                elif activation == 2:
+                    if not (xhat[s, j] > 0.0) if layer_norm else not (pre[s, j] > 0.0):
+                        d = d * slope
+                elif out[s, j] <= 0.0:
+                    d = np.float32(0.0)
+                dh[s, j] = d
+            if layer_norm:
+                # torch's layer_norm_backward: dx = a dy + b x + c (in float64 here)
+                ds = 0.0
+                db = 0.0
+                for j in range(width):
+                    ds += dh[s, j] * np.float64(pre[s, j])
+                    db += dh[s, j]
+                mean = np.float64(stats[layer - 1, s, 0])
+                a = np.float64(stats[layer - 1, s, 1])
+                b = (db * mean - ds) * a * a * a / width
+                c = -b * mean - db * a / width
+                for j in range(width):
+                    below[s, j] = np.float32(a * dh[s, j] + b * pre[s, j] + c)
+            else:
+                for j in range(width):
+                    below[s, j] = dh[s, j]
+
+
+@numba.njit(**_JIT)
+def _network_step(ws, bs, gs, acts, n, mode, ews, ebs, alpha, row, has_head, head):  # pragma: no cover - compiled
+    n_layers = len(ws)
+    for layer in range(n_layers):
+        _layer_step(ws[layer], bs[layer], gs[layer], acts[layer], n, mode, ews[layer], ebs[layer], alpha, row)
+    if has_head:
+        head_w, head_b, head_g, head_ew, head_eb = head
+        _layer_step(head_w, head_b, head_g, acts[n_layers - 1], n, mode, head_ew, head_eb, alpha, row)
+
+
+@numba.njit(**_JIT)
+def _step_size(lr, kappa, error, trace_l1):  # pragma: no cover - compiled
+    # step_bounds.obgd_step_size
+    bound = lr * kappa * max(abs(error), 1.0) * trace_l1
+    return lr / bound if bound > 1.0 else lr
+
+
+@numba.njit(**_JIT)
+def _error_scale(errors, n):  # pragma: no cover - compiled
+    """max_i |errors_i| (NaN if one is NaN, as numpy's)."""
+    scale = 0.0
+    for s in range(n):
+        e = abs(errors[s])
+        if e != e:
+            return e
+        if e > scale:
+            scale = e
+    return scale
+
+
+@numba.njit(**_JIT)
+def _sum_l1(l1s, count):  # pragma: no cover - compiled
+    # ObGD: sum(t.abs().sum() for t in traces), float32 tensors added in parameter order
+    total = l1s[0]
+    for k in range(1, count):
+        total += l1s[k]
+    return np.float64(total)
+
+
+@numba.njit(**_JIT)
+def _softplus(x):  # pragma: no cover - compiled
+    return x if x > 20.0 else np.log1p(np.exp(x))
+
+
+@numba.njit(**_JIT)
+def _box(z, squash, low, half_range):  # pragma: no cover - compiled
+    u = np.tanh(z) if squash else z
+    return low + (u + np.float32(1.0)) * half_range
+
+
+@numba.njit(**_JIT)
+def _box_grad(g, z, squash, half_range):  # pragma: no cover - compiled
+    # d y / d z from d y / d mu, as autograd: (g * half_range) * (1 - tanh(z)^2)
+    g = g * half_range
+    if squash:
+        t = np.tanh(z)
+        g = g * (np.float32(1.0) - t * t)
+    return g
+
+
+@numba.njit(**_JIT)
+def _all_finite(a):  # pragma: no cover - compiled
+    for value in a.ravel():  # noqa: SIM110 (compiled: a plain loop)
+        if not np.isfinite(value):
+            return False
+    return True
+
+
+@numba.njit(**_JIT)
+def _means(
+    obs, norm_mode, scale, offset, obs_mean, obs_var,
+    ws, bs, layer_norm, eps, activation, slope, acts, pres, xhats, stats,
+    has_head, head_w, head_b, head_z, squash, low, half_range,
+):  # fmt: skip  # pragma: no cover - compiled
+    """mu(S) (and sigma(S) with the head), and whether they are all finite."""
+    n = obs.shape[0]
+    _features(obs, norm_mode, scale, offset, obs_mean, obs_var, acts[0])
+    _forward(ws, bs, layer_norm, eps, activation, slope, acts, pres, xhats, stats, n)
+    z = acts[len(ws)]
+    n_act = z.shape[1]
+    means = np.empty((n, n_act), dtype=np.float32)
+    for s in range(n):
+        for k in range(n_act):
+            means[s, k] = _box(z[s, k], squash, low[k], half_range[k])
+    finite = _all_finite(means)
+    stds = np.empty((n if has_head else 0, n_act), dtype=np.float32)
+    if has_head:
+        _linear(head_w, head_b, acts[len(ws) - 1], head_z, n)
+        for s in range(n):
+            for k in range(n_act):
+                stds[s, k] = _softplus(head_z[s, k]) * half_range[k]
+        finite = finite and _all_finite(stds)
+    return means, stds, finite
+
+
+@numba.njit(**_JIT)
+def _values(
+    obs, norm_mode, scale, offset, obs_mean, obs_var, ws, bs, layer_norm, eps, activation, slope, acts, pres, xhats, stats,
+):  # fmt: skip  # pragma: no cover - compiled
+    """V(S) in float64, and whether it is all finite."""
+    n = obs.shape[0]
+    _features(obs, norm_mode, scale, offset, obs_mean, obs_var, acts[0])
+    _forward(ws, bs, layer_norm, eps, activation, slope, acts, pres, xhats, stats, n)
+    z = acts[len(ws)]
+    values = np.empty(n, dtype=np.float64)
+    for s in range(n):
+        values[s] = z[s, 0]
+    return values, _all_finite(values)
+
+
+@numba.njit(**_JIT)
+def _critic_step(
+    obs, targets, decay, lr, kappa, norm_mode, scale, offset, obs_mean, obs_var,
+    ws, bs, layer_norm, eps, activation, slope, acts, pres, xhats, stats, gs, dh, l1s, ews, ebs,
+):  # fmt: skip  # pragma: no cover - compiled
+    """ObGDLearner.critic_step: V(S) before the step, and what happened (``_NO_STEP``, ``_STEPPED``, ...)."""
+    n = obs.shape[0]
+    values, _ = _values(obs, norm_mode, scale, offset, obs_mean, obs_var, ws, bs, layer_norm, eps, activation, slope,
+                        acts, pres, xhats, stats)  # fmt: skip
+    errors = targets - values
+    error_scale = _error_scale(errors, n)
+    if not (np.isfinite(error_scale) and error_scale > 0.0):
+        return values, _NO_STEP
+    g = gs[len(ws) - 1]
+    if n == 1:
+        mode = _TRACE if decay > 0.0 else _OUTER
+        g[0, 0] = np.float32(1.0)
+        error = errors[0]
+    elif decay > 0.0:
+        return values, _TRACES_NEED_ONE_SAMPLE
+    else:
+        mode = _BATCH
+        for s in range(n):
+            g[s, 0] = np.float32(errors[s] / (error_scale * n))
+        error = error_scale
+    empty = ws[0][:0]
+    _backward(ws, layer_norm, activation, slope, acts, pres, xhats, stats, gs, dh, n, mode, ews, ebs,
+              np.float32(decay), l1s, False, empty, empty, empty)  # fmt: skip
+    size = _step_size(lr, kappa, error, _sum_l1(l1s, 2 * len(ws)))
+    _network_step(
+        ws, bs, gs, acts, n, mode, ews, ebs, np.float32(size * error), dh[:1], False, (empty, bs[0], empty, empty, bs[0])
+    )
+    return values, _STEPPED
+
+
+@numba.njit(**_JIT)
+def _actor_step(
+    obs, actions, weights, denominator, lr, kappa, norm_mode, scale, offset, obs_mean, obs_var,
+    ws, bs, layer_norm, eps, activation, slope, acts, pres, xhats, stats, gs, dh, l1s, squash, low, half_range,
+):  # fmt: skip  # pragma: no cover - compiled
+    """ObGDLearner.actor_step (y = u . mu(S), delta = w ||A - mu(S)||): the loss before the step, and what happened."""
+    n = obs.shape[0]
+    _features(obs, norm_mode, scale, offset, obs_mean, obs_var, acts[0])
+    _forward(ws, bs, layer_norm, eps, activation, slope, acts, pres, xhats, stats, n)
+    n_layers = len(ws)
+    z = acts[n_layers]
+    g = gs[n_layers - 1]
+    n_act = z.shape[1]
+    differences = np.empty((n, n_act), dtype=np.float32)
+    distances = np.empty(n, dtype=np.float32)
+    loss32 = np.float32(0.0)
+    for s in range(n):
+        squares = 0.0
+        for k in range(n_act):
+            d = actions[s, k] - _box(z[s, k], squash, low[k], half_range[k])
+            differences[s, k] = d
+            squares += np.float64(d) * d
+        distance = np.float32(np.sqrt(squares))
+        distances[s] = distance
+        loss32 += np.float32(weights[s]) * np.float32(0.5) * (distance * distance)
+    loss = np.float64(loss32) / denominator
+    if not np.isfinite(loss):
+        return loss, _NO_STEP
+    errors = np.zeros(n, dtype=np.float64)
+    n_kept = 0
+    for s in range(n):
+        if distances[s] > 0.0:
+            errors[s] = weights[s] * np.float64(distances[s])
+            n_kept += 1
+    if n_kept == 0:
+        return loss, _NO_STEP
+    error_scale = _error_scale(errors, n)
+    if not (np.isfinite(error_scale) and error_scale > 0.0):
+        return loss, _NO_STEP
+    single = n_kept == 1 and denominator == 1.0
+    error = error_scale
+    for s in range(n):
+        kept = distances[s] > 0.0
+        if single and kept:
+            error = errors[s]
+        w = np.float32(1.0) if single else np.float32(errors[s] / (error_scale * denominator))
+        for k in range(n_act):
+            # d (w u . mu) / d mu = w u, u = (A - mu) / ||A - mu||; rows at distance 0 take no part
+            gm = w * (differences[s, k] / distances[s]) if kept else np.float32(0.0)
+            g[s, k] = _box_grad(gm, z[s, k], squash, half_range[k])
+    mode = _OUTER if n == 1 else _BATCH
+    empty = ws[0][:0]
+    _backward(ws, layer_norm, activation, slope, acts, pres, xhats, stats, gs, dh, n, mode, ws, bs,
+              np.float32(0.0), l1s, False, empty, empty, empty)  # fmt: skip
+    size = _step_size(lr, kappa, error, _sum_l1(l1s, 2 * n_layers))
+    _network_step(
+        ws, bs, gs, acts, n, mode, ws, bs, np.float32(size * error), dh[:1], False, (empty, bs[0], empty, empty, bs[0])
+    )
+    return loss, _STEPPED
+
+
+@numba.njit(**_JIT)
+def _score_step(
+    obs, actions, advantages, scheduled_stds, entropy_coef, denominator, decay, lr, kappa,
+    norm_mode, scale, offset, obs_mean, obs_var, ws, bs, layer_norm, eps, activation, slope, acts, pres, xhats, stats,
+    gs, dh, l1s, has_head, head_w, head_b, head_z, head_g, dh_head, head_ew, head_eb, squash, low, half_range, ews, ebs,
+):  # fmt: skip  # pragma: no cover - compiled
+    """
+    ObGDLearner.score_step (y = log pi(A | S) + entropy_coef sign(delta) H(pi(. | S)), delta = the
+    advantage): the loss before the step, and what happened.
+    """
+    n = obs.shape[0]
+    _features(obs, norm_mode, scale, offset, obs_mean, obs_var, acts[0])
+    _forward(ws, bs, layer_norm, eps, activation, slope, acts, pres, xhats, stats, n)
+    n_layers = len(ws)
+    z = acts[n_layers]
+    n_act = z.shape[1]
+    if has_head:
+        _linear(head_w, head_b, acts[n_layers - 1], head_z, n)
+    with_entropy = has_head and entropy_coef != 0.0
+    coef32 = np.float32(entropy_coef)
+    log_sqrt_2pi = np.float32(_LOG_SQRT_2PI)
+    entropy_constant = np.float32(_ENTROPY_CONSTANT)
+    means = np.empty((n, n_act), dtype=np.float32)
+    stds = np.empty((n, n_act), dtype=np.float32)
+    loss32 = np.float32(0.0)
+    for s in range(n):
+        log_prob = np.float32(0.0)
+        entropy = np.float32(0.0)
+        for k in range(n_act):
+            mu = _box(z[s, k], squash, low[k], half_range[k])
+            std = _softplus(head_z[s, k]) * half_range[k] if has_head else np.float32(scheduled_stds[s])
+            a = actions[s, k]
+            if mu != mu or not (std > 0.0) or a != a:
+                return np.nan, _INVALID_NORMAL  # what torch.distributions.Normal refuses
+            means[s, k] = mu
+            stds[s, k] = std
+            # torch's Normal.log_prob and entropy, operation by operation
+            d = a - mu
+            log_std = np.log(std)
+            log_prob += (-(d * d) / (np.float32(2.0) * (std * std)) - log_std) - log_sqrt_2pi
+            entropy += entropy_constant + log_std
+        output = log_prob
+        if with_entropy:
+            output = output + (coef32 * np.float32(np.sign(advantages[s]))) * entropy
+        loss32 += np.float32(advantages[s]) * output
+    loss = np.float64(-loss32) / denominator
+    if not np.isfinite(loss):
+        return loss, _NO_STEP
+    error_scale = _error_scale(advantages, n)
+    if not (np.isfinite(error_scale) and error_scale > 0.0):
+        return loss, _NO_STEP
+    single = n == 1 and denominator == 1.0
+    if not single and decay > 0.0:
+        return loss, _TRACES_NEED_ONE_SAMPLE
+    error = advantages[0] if single else error_scale
+    g = gs[n_layers - 1]
+    for s in range(n):
+        w = np.float32(1.0) if single else np.float32(advantages[s] / (error_scale * denominator))
+        entropy_weight = w * (coef32 * np.float32(np.sign(advantages[s])))
+        for k in range(n_act):
+            mu = means[s, k]
+            std = stds[s, k]
+            d = actions[s, k] - mu
+            two_var = np.float32(2.0) * (std * std)
+            # d log N / d mu = (w / (2 var)) (2 d), as autograd forms it
+            g[s, k] = _box_grad((w / two_var) * (np.float32(2.0) * d), z[s, k], squash, half_range[k])
+            if has_head:
+                # d / d sigma: the entropy's w' / sigma, the log's -w / sigma, the variance's (w q / (2 var)) 4 sigma
+                q = -(d * d) / two_var
+                grad_std = entropy_weight / std if with_entropy else np.float32(0.0)
+                grad_std = grad_std + (-w) / std
+                grad_std = grad_std + (-w * (q / two_var)) * np.float32(2.0) * (np.float32(2.0) * std)
+                grad_sp = grad_std * half_range[k]
+                x = head_z[s, k]
+                if not (x > 20.0):
+                    e = np.exp(x)
+                    grad_sp = grad_sp * e / (e + np.float32(1.0))
+                head_g[s, k] = grad_sp
+    mode = _BATCH if n > 1 else (_TRACE if decay > 0.0 else _OUTER)
+    decay32 = np.float32(decay)
+    n_l1 = 2 * n_layers
+    if has_head:
+        l1s[n_l1], l1s[n_l1 + 1] = _layer_l1(head_w, head_g, acts[n_layers - 1], n, mode, head_ew, head_eb, decay32, dh[:1])
+        n_l1 += 2
+    _backward(ws, layer_norm, activation, slope, acts, pres, xhats, stats, gs, dh, n, mode, ews, ebs, decay32, l1s,
+              has_head, head_w, head_g, dh_head)  # fmt: skip
+    size = _step_size(lr, kappa, error, _sum_l1(l1s, n_l1))
+    _network_step(ws, bs, gs, acts, n, mode, ews, ebs, np.float32(size * error), dh[:1], has_head,
+                  (head_w, head_b, head_g, head_ew, head_eb))  # fmt: skip
+    return loss, _STEPPED
+
+
+# What the kernels read besides their inputs, as one numba struct: a call then passes (and numba
+# checks and unboxes) one object instead of some forty arrays, which would cost more than a small
+# network's arithmetic. The fields are the arguments of the kernels above, by name.
+_BUNDLE_FIELDS = (
+    "norm_mode", "scale", "offset", "obs_mean", "obs_var",
+    "ws", "bs", "layer_norm", "eps", "activation", "slope",
+    "acts", "pres", "xhats", "stats", "gs", "dh", "l1s",
+    "has_head", "head_w", "head_b", "head_z", "head_g", "dh_head", "head_ew", "head_eb",
+    "squash", "low", "half_range", "ews", "ebs",
+)  # fmt: skip
+
+
+@structref.register
+class _BundleType(types.StructRef):
+    def preprocess_fields(self, fields):
+        return tuple((name, types.unliteral(t)) for name, t in fields)
+
+
+class _Bundle(structref.StructRefProxy):
+    """A network's arrays and settings for the kernels (see ``_BUNDLE_FIELDS``)."""
+
+
+structref.define_proxy(_Bundle, _BundleType, list(_BUNDLE_FIELDS))
+
+
+@numba.njit(cache=True)
+def _new_bundle(
+    norm_mode, scale, offset, obs_mean, obs_var, ws, bs, layer_norm, eps, activation, slope,
+    acts, pres, xhats, stats, gs, dh, l1s, has_head, head_w, head_b, head_z, head_g, dh_head, head_ew, head_eb,
+    squash, low, half_range, ews, ebs,
+):  # fmt: skip  # pragma: no cover - compiled
+    # _Bundle(...) from Python compiles its constructor again in every process; this one is cached
+    return _Bundle(
+        norm_mode, scale, offset, obs_mean, obs_var, ws, bs, layer_norm, eps, activation, slope,
+        acts, pres, xhats, stats, gs, dh, l1s, has_head, head_w, head_b, head_z, head_g, dh_head, head_ew, head_eb,
+        squash, low, half_range, ews, ebs,
+    )  # fmt: skip
+
+
+@numba.njit(**_JIT)
+def _bundle_means(obs, b):  # pragma: no cover - compiled
+    return _means(
+        obs, b.norm_mode, b.scale, b.offset, b.obs_mean, b.obs_var, b.ws, b.bs, b.layer_norm, b.eps, b.activation, b.slope,
+        b.acts, b.pres, b.xhats, b.stats, b.has_head, b.head_w, b.head_b, b.head_z, b.squash, b.low, b.half_range,
+    )  # fmt: skip
+
+
+@numba.njit(**_JIT)
+def _bundle_values(obs, b):  # pragma: no cover - compiled
+    return _values(
+        obs, b.norm_mode, b.scale, b.offset, b.obs_mean, b.obs_var, b.ws, b.bs, b.layer_norm, b.eps, b.activation, b.slope,
+        b.acts, b.pres, b.xhats, b.stats,
+    )  # fmt: skip
+
+
+@numba.njit(**_JIT)
+def _bundle_critic_step(obs, targets, decay, lr, kappa, b):  # pragma: no cover - compiled
+    return _critic_step(
+        obs, targets, decay, lr, kappa, b.norm_mode, b.scale, b.offset, b.obs_mean, b.obs_var,
+        b.ws, b.bs, b.layer_norm, b.eps, b.activation, b.slope, b.acts, b.pres, b.xhats, b.stats, b.gs, b.dh, b.l1s,
+        b.ews, b.ebs,
+    )  # fmt: skip
+
+
+@numba.njit(**_JIT)
+def _bundle_actor_step(obs, actions, weights, denominator, lr, kappa, b):  # pragma: no cover - compiled
+    return _actor_step(
+        obs, actions, weights, denominator, lr, kappa, b.norm_mode, b.scale, b.offset, b.obs_mean, b.obs_var,
+        b.ws, b.bs, b.layer_norm, b.eps, b.activation, b.slope, b.acts, b.pres, b.xhats, b.stats, b.gs, b.dh, b.l1s,
+        b.squash, b.low, b.half_range,
+    )  # fmt: skip
+
+
+@numba.njit(**_JIT)
+def _bundle_score_step(
+    obs, actions, advantages, scheduled_stds, entropy_coef, denominator, decay, lr, kappa, b
+):  # pragma: no cover - compiled
+    return _score_step(
+        obs, actions, advantages, scheduled_stds, entropy_coef, denominator, decay, lr, kappa,
+        b.norm_mode, b.scale, b.offset, b.obs_mean, b.obs_var, b.ws, b.bs, b.layer_norm, b.eps, b.activation, b.slope,
+        b.acts, b.pres, b.xhats, b.stats, b.gs, b.dh, b.l1s, b.has_head, b.head_w, b.head_b, b.head_z, b.head_g,
+        b.dh_head, b.head_ew, b.head_eb, b.squash, b.low, b.half_range, b.ews, b.ebs,
+    )  # fmt: skip
+
+
+def _linear_layers(net: nn.Module) -> tuple[list[nn.Linear], bool, list[nn.Module]] | str:
+    """The Linear layers of ``Linear [LayerNorm] activation ... Linear``, whether they are normalised, the activations."""
+    if not isinstance(net, nn.Sequential) or len(net) == 0:
+        return "is not an nn.Sequential"
+    layers = list(net)
+    layer_norm = len(layers) > 1 and isinstance(layers[1], nn.LayerNorm)
+    period = 3 if layer_norm else 2
+    if (len(layers) - 1) % period:
+        return "is not an MLP of Linear, [LayerNorm,] activation blocks and a Linear output"
+    linears = layers[0::period]
+    activations = layers[period - 1 :: period]
+    norms = layers[1::period] if layer_norm else []
+    if not all(type(layer) is nn.Linear for layer in linears):
+        return "has layers other than Linear where Linear layers are expected"
+    for norm, linear in zip(norms, linears, strict=False):
+        if type(norm) is not nn.LayerNorm or norm.elementwise_affine or norm.normalized_shape != (linear.out_features,):
+            return "has a layer normalisation other than LayerNorm(width, elementwise_affine=False) after each hidden layer"
+    if any(isinstance(a, nn.LayerNorm) for a in activations) or len({type(a) for a in activations}) > 1:
+        return "has more than one activation class"
+    if any(type(a) not in RECIPE_ACTIVATIONS for a in activations):
+        return f"has an activation other than {[a.__name__ for a in RECIPE_ACTIVATIONS]}"
+    if any(a.in_features != b.out_features for a, b in zip(linears[1:], linears[:-1], strict=True)):
+        return "has layers whose widths do not chain"
+    if layer_norm and len({float(n.eps) for n in norms}) > 1:
+        return "has layer normalisations with different eps"
+    return linears, layer_norm, activations
+
+
+def compiled_obgd_unsupported_reason(policy: OnlineActorCriticPolicy) -> str | None:
+    """
+    Why :class:`CompiledObGDLearner` cannot train ``policy``, or None when it can.
+
+    It can for an :class:`~sb3_tocla.common.policies.OnlineActorCriticPolicy` (its own forward
+    methods, ``fast_updates=True``) whose actor and critic are MLPs of Linear, optional ``LayerNorm(elementwise_affine=False)``
+    and one activation class (ReLU, Tanh, LeakyReLU), an optional standard deviation head, float32
+    parameters on the CPU, and ObGD optimisers of one parameter group each over the networks'
+    parameters in order; any observation normalisation.
+
+    :param policy: the policy
+    :return: the reason, or None
+    """
+    if not isinstance(policy, OnlineActorCriticPolicy):
+        return "the policy is not an OnlineActorCriticPolicy"
+    if not policy.fast_updates:
+        return "fast_updates is False"
+    for method in ("scale_observation", "_box", "actor_mean", "actor_distribution", "value"):
+        if getattr(type(policy), method) is not getattr(OnlineActorCriticPolicy, method):
+            return f"the policy overrides {method}"
+    if policy.observation_normalization not in ("bounds", "none", "running"):
+        return f"the observation normalisation {policy.observation_normalization!r} is not implemented"
+    obs_dim = int(policy.observation_space.shape[0])
+    act_dim = int(policy.action_low.numel())
+    for name, out_dim in (("actor", act_dim), ("critic", 1)):
+        net = getattr(policy, name)
+        found = _linear_layers(net)
+        if isinstance(found, str):
+            return f"the {name} {found}"
+        linears = found[0]
+        if linears[0].in_features != obs_dim or linears[-1].out_features != out_dim:
+            return f"the {name}'s input or output width is not the observation's or {out_dim}"
+        params = list(net.parameters())
+        if name == "actor" and policy.actor_std is not None:
+            head = policy.actor_std
+            if type(head) is not nn.Linear or head.in_features != linears[-1].in_features or head.out_features != act_dim:
+                return "the standard deviation head is not a Linear layer on the actor's last hidden layer"
+            params += list(head.parameters())
+        if any(p.device.type != "cpu" or p.dtype != th.float32 or not p.is_contiguous() for p in params):
+            return f"the {name}'s parameters are not contiguous float32 tensors on the CPU"
+        optimizer = getattr(policy, f"{name}_optimizer")
+        if type(optimizer) is not ObGD or len(optimizer.param_groups) != 1:
+            return f"the {name}'s optimiser is not ObGD with one parameter group"
+        group = optimizer.param_groups[0]
+        if [id(p) for p in group["params"]] != [id(p) for p in params]:
+            return f"the {name}'s optimiser's parameters are not the {name}'s, in order"
+        if isinstance(group["lr"], th.Tensor) or isinstance(group["kappa"], th.Tensor):
+            return f"the {name}'s optimiser's lr or kappa is a tensor"
+    return None
+
+
+class _Network:
+    """Numpy views of one MLP's parameters (and of a head's), of its ObGD traces, and work buffers by batch size."""
+
+    def __init__(self, net: nn.Sequential, optimizer: ObGD, head: nn.Linear | None = None) -> None:
+        linears, layer_norm, activations = _linear_layers(net)  # type: ignore[misc]
+        self.optimizer = optimizer
+        self.linears = linears
+        self.head = head
+        activation = activations[0] if activations else nn.ReLU()
+        slope = float(activation.negative_slope) if isinstance(activation, nn.LeakyReLU) else 0.0
+        norms = [m for m in net if isinstance(m, nn.LayerNorm)]
+        eps = float(norms[0].eps) if norms else 1e-5
+        self.widths = [linears[0].in_features] + [layer.out_features for layer in linears]
+        self.n_params = 2 * len(linears) + (2 if head is not None else 0)
+        self._weights = tuple(layer.weight.detach().numpy() for layer in linears)
+        self._biases = tuple(layer.bias.detach().numpy() for layer in linears)
+        self.config = (
+            self._weights,
+            self._biases,
+            layer_norm,
+            np.float32(eps),
+            RECIPE_ACTIVATIONS[type(activation)],
+            np.float32(slope),
+        )
+        empty2, empty1 = np.zeros((0, 0), np.float32), np.zeros(0, np.float32)
+        if head is not None:
+            self.head_w, self.head_b = head.weight.detach().numpy(), head.bias.detach().numpy()
+        else:
+            self.head_w, self.head_b = empty2, empty1
+        self._buffers: dict[int, tuple] = {}
+        self._traces: tuple | None = None
+        self._bound_state: dict | None = None
+
+    def buffers(self, n: int) -> tuple:
+        """(acts, pres, xhats, stats, gs, dh, l1s, head_z, head_g, dh_head) for a batch of n."""
+        buffers = self._buffers.get(n)
+        if buffers is None:
+            widths = self.widths
+            n_layers = len(widths) - 1
+            act_dim = self.head_w.shape[0]
+            buffers = self._buffers[n] = (
+                tuple(np.zeros((n, w), np.float32) for w in widths),
+                tuple(np.zeros((n, w), np.float32) for w in widths[1:]),
+                tuple(np.zeros((n, w), np.float32) for w in widths[1:]),
+                np.zeros((n_layers, n, 2), np.float32),
+                tuple(np.zeros((n, w), np.float32) for w in widths[1:]),
+                np.zeros((n, max(widths)), np.float32),
+                np.zeros(self.n_params, np.float32),
+                np.zeros((n, act_dim), np.float32),
+                np.zeros((n, act_dim), np.float32),
+                np.zeros((n, max(widths)), np.float32),
+            )
+        return buffers
+
+    def traces(self) -> tuple[tuple, list[tuple[th.Tensor, th.Tensor]]]:
+        """
+        Views of the traces (weights, biases, head weight, head bias), and the new zero traces of the
+        parameters that have none yet: :meth:`commit` puts them in the optimiser's state once a step
+        used them (ObGD creates a trace at the first step that needs it).
+        """
+        state = self.optimizer.state
+        if self._traces is not None and state is self._bound_state:
+            return self._traces, []
+        params = [p for layer in self.linears for p in (layer.weight, layer.bias)]
+        if self.head is not None:
+            params += [self.head.weight, self.head.bias]
+        views, pending = [], []
+        for p in params:
+            p_state = state.get(p)  # not state[p]: a defaultdict, which would make an entry
+            trace = None if p_state is None else p_state.get("trace")
+            if trace is None:
+                trace = th.zeros_like(p)
+                pending.append((p, trace))
+            views.append(trace.detach().numpy())
+        n = 2 * len(self.linears)
+        head = (views[n], views[n + 1]) if self.head is not None else (self.head_w, self.head_b)
+        traces = (tuple(views[0:n:2]), tuple(views[1:n:2]), *head)
+        if not pending:
+            self._traces, self._bound_state = traces, state
+        return traces, pending
+
+    def commit(self, pending: list[tuple[th.Tensor, th.Tensor]]) -> None:
+        """Put new traces in the optimiser's state (see :meth:`traces`)."""
+        for p, trace in pending:
+            self.optimizer.state[p]["trace"] = trace
+
+    def no_traces(self) -> tuple:
+        """Stand-ins for the traces where none are used (the parameters themselves, never written as traces)."""
+        return self._weights, self._biases, self.head_w, self.head_b
+
+
+class CompiledObGDLearner(ObGDLearner):
+    """
+    :class:`~sb3_tocla.common.learners.ObGDLearner`'s updates in compiled kernels: one numba call per
+    learner call, on the policy's own parameters and ObGD's traces (see :mod:`sb3_tocla.common.fast_recipe`).
+
+    The results are ObGDLearner's to float32 rounding (dot products and norms summed in another order).
+    The forward passes of :meth:`means` and :meth:`values` are not reused by the steps (``rows`` is
+    ignored, as ObGDLearner ignores it): with running normalisation the statistics change in between.
+    Each kernel's arrays and settings are bundled once (per batch size) and kept: make a new learner
+    after replacing the policy's parameters (as :func:`~sb3_tocla.common.learners.make_learner` says);
+    the optimisers' state (``load_state_dict``) and the running statistics' tensors are followed.
+
+    :param policy: the policy; :func:`compiled_obgd_unsupported_reason` must be None
+    :param trace_decay: c = gamma * lambda of the traces, 0 for none
+    """
+
+    def __init__(self, policy: OnlineActorCriticPolicy, trace_decay: float = 0.0) -> None:
+        reason = compiled_obgd_unsupported_reason(policy)
+        if reason is not None:
+            raise ValueError(f"CompiledObGDLearner cannot train this policy: {reason}")
+        super().__init__(policy, trace_decay)
+        self._actor = _Network(policy.actor, policy.actor_optimizer, policy.actor_std)
+        self._critic = _Network(policy.critic, policy.critic_optimizer)
+        self._has_head = policy.actor_std is not None
+        self._obs_dim, self._act_dim = self._actor.widths[0], self._actor.widths[-1]
+        self._box = (policy.squash_mean, policy.action_low.numpy(), policy.action_half_range.numpy())
+        self._running = policy.observation_normalization == "running"
+        # the policy's buffers by name (nn.Module attribute lookups are slow), and the running statistics bound
+        self._policy_buffers = policy._buffers
+        self._statistics: tuple[th.Tensor | None, th.Tensor | None] = (None, None)
+        self._norm: tuple = (0, policy.obs_scale_np, policy.obs_offset_np, np.zeros(0), np.zeros(0))
+        #: the kernels' bundles by (network, batch size, with traces)
+        self._bundles: dict[tuple, tuple[_Bundle, list]] = {}
+        self._bound_states = (policy.actor_optimizer.state, policy.critic_optimizer.state)
+        self._check_bindings()
+
+    def _check_bindings(self) -> None:
+        """Forget the kept arguments when the running statistics' tensors or the optimisers' states were replaced."""
+        if self._running:
+            buffers = self._policy_buffers
+            mean, var = buffers["obs_mean"], buffers["obs_var"]
+            if mean is not self._statistics[0] or var is not self._statistics[1]:
+                self._statistics = (mean, var)
+                self._norm = (1, self._norm[1], self._norm[2], mean.numpy(), var.numpy())
+                self._bundles.clear()
+        states = self._bound_states
+        if self.policy.actor_optimizer.state is not states[0] or self.policy.critic_optimizer.state is not states[1]:
+            self._bound_states = (self.policy.actor_optimizer.state, self.policy.critic_optimizer.state)
+            self._bundles.clear()
+
+    # the kernels do not check bounds: the shapes are checked here
+    def _obs(self, obs: np.ndarray) -> np.ndarray:
+        obs = np.ascontiguousarray(obs)
+        if obs.dtype != np.float32 and obs.dtype != np.float64:
+            obs = obs.astype(np.float64)
+        if obs.ndim != 2 or obs.shape[1] != self._obs_dim:
+            raise ValueError(f"observations must have the shape (n, {self._obs_dim}), got {obs.shape}")
+        return obs
+
+    def _actions(self, actions: np.ndarray, n: int) -> np.ndarray:
+        actions = np.ascontiguousarray(actions, dtype=np.float32)
+        if actions.shape != (n, self._act_dim):
+            actions = actions.reshape(n, -1)
+            if actions.shape[1] != self._act_dim:
+                raise ValueError(f"actions must have the shape ({n}, {self._act_dim}), got {actions.shape}")
+        return actions
+
+    @staticmethod
+    def _per_sample(values: np.ndarray, n: int, name: str) -> np.ndarray:
+        values = np.ascontiguousarray(values, dtype=np.float64)
+        if values.shape != (n,):
+            raise ValueError(f"{name} must have the shape ({n},), got {values.shape}")
+        return values
+
+    @staticmethod
+    def _hyper(optimizer: ObGD) -> tuple[float, float]:
+        group = optimizer.param_groups[0]
+        return float(group["lr"]), float(group["kappa"])
+
+    @staticmethod
+    def _check(status: int) -> None:
+        if status == _TRACES_NEED_ONE_SAMPLE:
+            raise ValueError("eligibility traces take one sample per step: train with one env")
+        if status == _INVALID_NORMAL:
+            raise ValueError(
+                "the actor's mean or standard deviation is not valid for torch.distributions.Normal (NaN mean or "
+                "action, or a standard deviation that is not > 0)"
+            )
+
+    def _build(self, network: _Network, n: int, traced: bool) -> tuple[_Bundle, list]:
+        """A network's bundle for a batch of n, and the traces to commit after a step (kept when there are none)."""
+        acts, pres, xhats, stats, gs, dh, l1s, head_z, head_g, dh_head = network.buffers(n)
+        pending: list = []
+        if traced:
+            (ews, ebs, head_ew, head_eb), pending = network.traces()
+        else:
+            ews, ebs, head_ew, head_eb = network.no_traces()
+        bundle = _new_bundle(
+            *self._norm, *network.config, acts, pres, xhats, stats, gs, dh, l1s,
+            network.head is not None, network.head_w, network.head_b, head_z, head_g, dh_head, head_ew, head_eb,
+            *self._box, ews, ebs,
+        )  # fmt: skip
+        if not pending:
+            self._bundles[id(network), n, traced] = (bundle, pending)
+        return bundle, pending
+
+    def _bundle(self, network: _Network, n: int, traced: bool = False) -> tuple[_Bundle, list]:
+        self._check_bindings()
+        kept = self._bundles.get((id(network), n, traced))
+        return kept if kept is not None else self._build(network, n, traced)
+
+    def _commit(self, network: _Network, pending: list, status: int) -> None:
+        if pending and status == _STEPPED:
+            network.commit(pending)
+            self._bundles.clear()
+
+    def means(self, obs: np.ndarray) -> tuple[np.ndarray, bool]:
+        obs = self._obs(obs)
+        means, stds, finite = _bundle_means(obs, self._bundle(self._actor, len(obs))[0])
+        if self._has_head:
+            self.stds = stds
+        return means, finite
+
+    def values(self, obs: np.ndarray) -> tuple[np.ndarray, bool]:
+        obs = self._obs(obs)
+        return _bundle_values(obs, self._bundle(self._critic, len(obs))[0])
+
+    def critic_step(self, obs: np.ndarray, targets: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+        obs = self._obs(obs)
+        decay = self.trace_decay
+        bundle, pending = self._bundle(self._critic, len(obs), decay > 0.0 and len(obs) == 1)
+        lr, kappa = self._hyper(self.policy.critic_optimizer)
+        targets = self._per_sample(targets, len(obs), "targets")
+        values, status = _bundle_critic_step(obs, targets, float(decay), lr, kappa, bundle)
+        self._check(status)
+        self._commit(self._critic, pending, status)
+        return values
+
+    def actor_step(
+        self, obs: np.ndarray, actions: np.ndarray, weights: np.ndarray, denominator: int, rows: np.ndarray | None = None
+    ) -> float:
+        obs = self._obs(obs)
+        n = len(obs)
+        actions, weights = self._actions(actions, n), self._per_sample(weights, n, "weights")
+        lr, kappa = self._hyper(self.policy.actor_optimizer)
+        bundle = self._bundle(self._actor, n)[0]
+        return _bundle_actor_step(obs, actions, weights, float(denominator), lr, kappa, bundle)[0]
+
+    def score_step(
+        self,
+        obs: np.ndarray,
+        actions: np.ndarray,
+        advantages: np.ndarray,
+        stds: np.ndarray,
+        entropy_coef: float,
+        denominator: int,
+        rows: np.ndarray | None = None,
+    ) -> float:
+        obs = self._obs(obs)
+        n = len(obs)
+        actions, advantages = self._actions(actions, n), self._per_sample(advantages, n, "advantages")
+        # a learned sigma: the scheduled one is not read (the advantages stand in for it)
+        stds = advantages if self._has_head else self._per_sample(stds, n, "stds")
+        decay = self.trace_decay
+        bundle, pending = self._bundle(self._actor, n, decay > 0.0 and n == 1 and denominator == 1)
+        lr, kappa = self._hyper(self.policy.actor_optimizer)
+        loss, status = _bundle_score_step(
+            obs, actions, advantages, stds, float(entropy_coef), float(denominator), float(decay), lr, kappa, bundle
+        )
+        self._check(status)
+        self._commit(self._actor, pending, status)
+        return loss
