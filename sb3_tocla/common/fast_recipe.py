@@ -10,7 +10,7 @@ learner's calls in one compiled call:
   its activation, from which the backward pass follows;
 - the backward pass walks the layers from the top; for each weight it forms the gradient (one
   outer product per sample), folds it into the trace e <- c e + grad y (or takes grad y when there
-  is no trace) and sums |e| for the bound; once the L1 norm over the whole network is known, the
+  is no trace) and sums abs(e) for the bound; once the L1 norm over the whole network is known, the
   step theta <- theta + s delta e is one more pass (without a trace the gradient is formed again
   instead of stored: for one sample ||g h^T||_1 = ||g||_1 ||h||_1).
 
