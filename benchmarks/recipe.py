@@ -53,6 +53,11 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "tanh-mean": dict(policy_kwargs=dict(squash_mean=True)),
     "sigma-per-episode": dict(exploration_decay_per="episode", exploration_decay=0.9995),
     "no-time-feature": {},
+    # ObGD's alpha of the actor: the CACLA rule's step toward an action closes about 20% of the
+    # distance at alpha = 1 (bounded), which makes the mean chase the exploration noise
+    "actor-alpha-0.1": dict(actor_learning_rate=0.1),
+    "actor-alpha-0.01": dict(actor_learning_rate=0.01),
+    "actor-alpha-0.001": dict(actor_learning_rate=0.001),
 }
 N_EVALUATIONS = 10
 EVAL_EPISODES = 10
