@@ -30,9 +30,9 @@ class AC(OnlineActorCritic):
 
     :param policy: the policy model to use (``"MlpPolicy"`` or a policy class)
     :param env: the environment to learn from (if registered in Gym, can be str)
-    :param actor_learning_rate: Adam step size of the actor, a float or a schedule of the
-        remaining progress (default: the paper's Table III value)
-    :param critic_learning_rate: Adam step size of the critic (default: Table III)
+    :param actor_learning_rate: step size of the actor (Adam, or ObGD with the recipe), a float or a schedule of the
+        remaining progress (None: the recipe's; without one the paper's Table III value)
+    :param critic_learning_rate: step size of the critic (None: the recipe's; without one Table III's)
     :param gamma: discount factor, in [0, 1]
     :param exploration_std: initial standard deviation sigma of the Gaussian exploration noise (None:
         the recipe's; the paper's 1.0)
@@ -47,6 +47,17 @@ class AC(OnlineActorCritic):
         the default: as the paper's authors' code did, and what learns best on MountainCarContinuous-v0,
         docs/reproduction.md), or bootstrap the critic's target from V(S_T) (True: SB3's convention,
         right where the time limit is not part of the task)
+    :param exploration_decay_per: ``"episode"`` or ``"step"``: when sigma decays (None: the recipe's;
+        the paper's ``"episode"``)
+    :param scale_rewards: scale rewards by the running standard deviation of the discounted return
+        (``VecNormalize(norm_reward=True)``'s arithmetic, kept with the model) (None: the recipe's;
+        the paper's False)
+    :param entropy_coef: beta of the entropy term beta sign(delta) H(pi(S)) of the policy gradient,
+        which has a gradient only where sigma is learned (``policy_kwargs`` ``learn_std``) (None: the
+        recipe's 0.01; 0 without a recipe)
+    :param recipe: None, the paper's settings, or ``"streaming"``, the streaming recipe
+        (docs/streaming.md): every argument left at None, and every policy setting ``policy_kwargs``
+        does not give, takes the recipe's value
     :param stats_window_size: window size for the rollout logging, in episodes
     :param tensorboard_log: the log location for tensorboard (if None, no logging)
     :param policy_kwargs: additional arguments passed to the policy on creation

@@ -86,9 +86,9 @@ class OnlineActorCritic(BaseAlgorithm):
 
     :param policy: the policy model to use (``"MlpPolicy"`` or a policy class)
     :param env: the environment to learn from (if registered in Gym, can be str)
-    :param actor_learning_rate: Adam step size of the actor, a float or a schedule of the
-        remaining progress (from 1 to 0)
-    :param critic_learning_rate: Adam step size of the critic, a float or a schedule
+    :param actor_learning_rate: step size of the actor's optimiser, a float or a schedule of the
+        remaining progress (from 1 to 0) (None: the recipe's, or the algorithm's paper value)
+    :param critic_learning_rate: step size of the critic's optimiser, a float or a schedule (None: as above)
     :param gamma: discount factor, in [0, 1]
     :param exploration_std: initial standard deviation sigma of the Gaussian exploration noise
     :param exploration_decay: after every finished episode of an env (or every step, see
@@ -108,6 +108,9 @@ class OnlineActorCritic(BaseAlgorithm):
         the default: as the paper's authors' code did, and what learns best on MountainCarContinuous-v0,
         docs/reproduction.md), or bootstrap the critic's target from V(S_T) (True: SB3's convention,
         right where the time limit is not part of the task)
+    :param recipe: None (the paper's settings) or ``"streaming"`` (docs/streaming.md): the arguments
+        left at None take the recipe's values, and ``policy_kwargs`` is merged over the recipe's
+        policy settings
     :param stats_window_size: window size for the rollout logging, in episodes
     :param tensorboard_log: the log location for tensorboard (if None, no logging)
     :param policy_kwargs: additional arguments passed to the policy on creation

@@ -26,11 +26,11 @@ class FAC(ForwardTDCritic, AC):
 
     :param policy: the policy model to use (``"MlpPolicy"`` or a policy class)
     :param env: the environment to learn from (if registered in Gym, can be str)
-    :param actor_learning_rate: Adam step size of the actor, a float or a schedule of the
-        remaining progress (default: the paper's Table III value)
-    :param critic_learning_rate: Adam step size of the critic (default: Table III)
+    :param actor_learning_rate: step size of the actor (Adam, or ObGD with the recipe), a float or a schedule of the
+        remaining progress (None: the recipe's; without one the paper's Table III value)
+    :param critic_learning_rate: step size of the critic (None: the recipe's; without one Table III's)
     :param gamma: discount factor, in [0, 1]
-    :param td_lambda: lambda of the Forward TD(lambda) critic, in [0, 1] (default: Table III)
+    :param td_lambda: lambda of the Forward TD(lambda) critic, in [0, 1] (None: the recipe's 0.8; without one Table III's)
     :param return_horizon: K, the number of steps after which a state is updated toward its
         K-bounded lambda-return; None derives it: the smallest K with (gamma lambda)^K <= horizon_eta
     :param horizon_eta: the cut-off weight that derives K, in (0, 1)
@@ -48,6 +48,17 @@ class FAC(ForwardTDCritic, AC):
         the default: as the paper's authors' code did, and what learns best on MountainCarContinuous-v0,
         docs/reproduction.md), or bootstrap the critic's target from V(S_T) (True: SB3's convention,
         right where the time limit is not part of the task)
+    :param exploration_decay_per: ``"episode"`` or ``"step"``: when sigma decays (None: the recipe's;
+        the paper's ``"episode"``)
+    :param scale_rewards: scale rewards by the running standard deviation of the discounted return
+        (``VecNormalize(norm_reward=True)``'s arithmetic, kept with the model) (None: the recipe's;
+        the paper's False)
+    :param entropy_coef: beta of the entropy term beta sign(delta) H(pi(S)) of the policy gradient,
+        which has a gradient only where sigma is learned (``policy_kwargs`` ``learn_std``) (None: the
+        recipe's 0.01; 0 without a recipe)
+    :param recipe: None, the paper's settings, or ``"streaming"``, the streaming recipe
+        (docs/streaming.md): every argument left at None, and every policy setting ``policy_kwargs``
+        does not give, takes the recipe's value
     :param stats_window_size: window size for the rollout logging, in episodes
     :param tensorboard_log: the log location for tensorboard (if None, no logging)
     :param policy_kwargs: additional arguments passed to the policy on creation
