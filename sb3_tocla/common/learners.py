@@ -145,6 +145,16 @@ class Learner:
         """Say that the weights were changed by something else than this learner (forget reusable passes)."""
 
 
+def _optimizer_step(optimizer: th.optim.Optimizer, loss: th.Tensor) -> float:
+    # one optimiser step on the loss, none when it is not finite; the loss before the step
+    value = float(loss.detach())
+    if np.isfinite(value):
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+    return value
+
+
 class AutogradLearner(Learner):
     """Autograd and the policy's optimisers: any network, any optimiser, any device."""
 
@@ -183,12 +193,7 @@ class AutogradLearner(Learner):
         mean = policy.actor_mean(self._features(obs))
         actions_t = th.as_tensor(actions, device=policy.device, dtype=th.float32)
         actor_loss = (weights_t * 0.5 * (mean - actions_t).square().sum(dim=1)).sum() / denominator
-        loss = float(actor_loss.detach())
-        if np.isfinite(loss):
-            policy.actor_optimizer.zero_grad(set_to_none=True)
-            actor_loss.backward()
-            policy.actor_optimizer.step()
-        return loss
+        return _optimizer_step(policy.actor_optimizer, actor_loss)
 
     def _score_outputs(
         self, obs: np.ndarray, actions: np.ndarray, advantages: np.ndarray, stds: np.ndarray, entropy_coef: float
@@ -220,12 +225,7 @@ class AutogradLearner(Learner):
         policy = self.policy
         outputs = self._score_outputs(obs, actions, advantages, stds, entropy_coef)
         actor_loss = -(th.as_tensor(advantages, device=policy.device, dtype=th.float32) * outputs).sum() / denominator
-        loss = float(actor_loss.detach())
-        if np.isfinite(loss):
-            policy.actor_optimizer.zero_grad(set_to_none=True)
-            actor_loss.backward()
-            policy.actor_optimizer.step()
-        return loss
+        return _optimizer_step(policy.actor_optimizer, actor_loss)
 
 
 class ObGDLearner(AutogradLearner):
