@@ -1,5 +1,6 @@
 """The streaming recipe, piece by piece: each option changes what it should and nothing else."""
 
+import copy
 import math
 
 import gymnasium as gym
@@ -10,6 +11,7 @@ from conftest import ALGOS, SMALL_NET, MoveToTarget
 from gymnasium import spaces
 from sb3_contrib.common.wrappers import TimeFeatureWrapper
 from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 from torch import nn
 
@@ -275,15 +277,17 @@ def test_running_statistics_equal_vecnormalize_step_by_step():
     )
 
 
-def test_return_scaler_and_moments_equal_vecnormalize_arithmetic():
+@pytest.mark.parametrize("n_envs", [1, 2])  # one env: the compiled kernels
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_return_scaler_and_moments_equal_vecnormalize_arithmetic(n_envs, dtype):
     rng = np.random.default_rng(0)
     gamma = 0.9
-    venv = VecNormalize(DummyVecEnv([MoveToTarget, MoveToTarget]), gamma=gamma)
-    moments, returns = RunningMoments((1,)), ReturnScaler(2, gamma)
+    venv = VecNormalize(DummyVecEnv([MoveToTarget] * n_envs), gamma=gamma)
+    moments, returns = RunningMoments((1,)), ReturnScaler(n_envs, gamma)
     for _ in range(200):
-        obs = rng.normal(3.0, 2.0, (2, 1)).astype(np.float32)
-        rewards = rng.normal(-1.0, 5.0, 2).astype(np.float32)
-        dones = rng.random(2) < 0.1
+        obs = rng.normal(3.0, 2.0, (n_envs, 1)).astype(dtype)
+        rewards = rng.normal(-1.0, 5.0, n_envs).astype(np.float32)
+        dones = rng.random(n_envs) < 0.1
         venv.obs_rms.update(obs)
         moments.update(obs)
         venv.returns = venv.returns * gamma + rewards
@@ -294,6 +298,20 @@ def test_return_scaler_and_moments_equal_vecnormalize_arithmetic():
         np.testing.assert_array_equal(moments.mean, venv.obs_rms.mean)
         np.testing.assert_array_equal(moments.var, venv.obs_rms.var)
         np.testing.assert_array_equal(moments.normalize(obs).astype(np.float32), venv.normalize_obs(obs))
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_moments_of_single_samples_equal_running_mean_std(dtype):
+    # the compiled merge of one sample, on several dimensions, against SB3's RunningMeanStd
+    rng = np.random.default_rng(1)
+    expected, moments = RunningMeanStd(shape=(5,)), RunningMoments((5,))
+    for _ in range(300):
+        batch = (rng.normal(0.0, 1.0, (1, 5)) * [1e-3, 1.0, 10.0, 1e3, 1e5] + 7.0).astype(dtype)
+        expected.update(batch)
+        moments.update(batch)
+        np.testing.assert_array_equal(moments.mean, expected.mean)
+        np.testing.assert_array_equal(moments.var, expected.var)
+        assert float(moments.count) == expected.count
 
 
 def patch_learner(monkeypatch, wrap):
@@ -619,3 +637,16 @@ def test_learned_std_is_refused_for_the_cacla_rule(algo):
 def test_bad_policy_arguments_are_refused_by_name(name, value):
     with pytest.raises(ValueError, match=name):
         TOCLA("MlpPolicy", move_env(), policy_kwargs={name: value})
+
+
+def test_observation_statistics_update_the_tensors_of_a_copied_policy():
+    # the policy keeps numpy views of its statistics' tensors: a copy must update its own tensors
+    model = TOCLA("MlpPolicy", "Pendulum-v1", recipe="streaming", seed=0, policy_kwargs=SMALL_NET)
+    model.learn(20)
+    copied = copy.deepcopy(model.policy)
+    count = model.policy.obs_count.item()
+    copied.update_observation_statistics(np.full((1, 3), 5.0))
+    assert copied.obs_count.item() == count + 1
+    assert model.policy.obs_count.item() == count
+    model.policy.update_observation_statistics(np.full((1, 3), 5.0))
+    np.testing.assert_array_equal(copied.obs_mean.numpy(), model.policy.obs_mean.numpy())

@@ -137,11 +137,11 @@ class AC(OnlineActorCritic):
         # one step on -delta log pi(A | S) (- beta sign(delta) H(pi(S)) where sigma is learned); with a
         # scheduled sigma its gradient is that of (delta / sigma^2) 0.5 ||mu - A||^2
         assert self._learner is not None
-        active = np.flatnonzero(advantages)
-        if active.size == 0:
-            return
         n_samples = len(advantages)
-        if active.size < n_samples:
+        if not advantages.all():  # the samples with delta = 0 have no gradient
+            active = np.flatnonzero(advantages)
+            if active.size == 0:
+                return
             obs, actions, advantages, stds = obs[active], actions[active], advantages[active], stds[active]
             rows = None if rows is None else rows[active]
         actor_loss = self._learner.score_step(obs, actions, advantages, stds, self.entropy_coef, n_samples, rows)

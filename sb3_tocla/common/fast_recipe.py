@@ -1009,6 +1009,9 @@ class CompiledObGDLearner(ObGDLearner):
     :param trace_decay: c = gamma * lambda of the traces, 0 for none
     """
 
+    # the passes are computed row by row, so asking for fewer rows changes no result
+    reuses_passes = False
+
     def __init__(self, policy: OnlineActorCriticPolicy, trace_decay: float = 0.0) -> None:
         reason = compiled_obgd_unsupported_reason(policy)
         if reason is not None:

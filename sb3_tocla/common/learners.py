@@ -50,6 +50,10 @@ class Learner:
     :param policy: the policy whose networks and optimisers learn
     """
 
+    #: whether the steps may reuse the passes of :meth:`means` and :meth:`values` (``rows``); where
+    #: they do not, the loop asks those calls for the current states only
+    reuses_passes: bool = True
+
     def __init__(self, policy: OnlineActorCriticPolicy) -> None:
         self.policy = policy
         #: with a learned standard deviation: sigma(S) of the last :meth:`means` call, float32

@@ -1,4 +1,4 @@
-"""Running statistics of observations and returns, with the arithmetic of SB3's ``VecNormalize``: pure numpy.
+"""Running statistics of observations and returns, with the arithmetic of SB3's ``VecNormalize``.
 
 The streaming recipe normalises each observation dimension by a running mean and variance, and
 scales rewards by the running standard deviation of the discounted return
@@ -6,10 +6,15 @@ z <- gamma z (1 - done) + r (no mean is subtracted from rewards). ``VecNormalize
 norm_reward=True)`` does exactly this; these classes do the same computations in the same order, so
 that a model carrying its own statistics sees the numbers a ``VecNormalize`` would give it (a test
 compares them step by step), and saves them with the model.
+
+The online loop updates them at every step, mostly with one env: a batch of one sample is merged by
+a compiled kernel (numpy's small-array calls cost far more than this arithmetic), with the same
+operations in the same order as numpy's, so the results are the same bit for bit.
 """
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 __all__ = ["CLIP", "EPSILON", "ReturnScaler", "RunningMoments"]
@@ -41,6 +46,10 @@ class RunningMoments:
 
         :param batch: the samples, shape ``(n, *shape)``
         """
+        if batch.shape[0] == 1 and self.mean.flags.c_contiguous and self.var.flags.c_contiguous:
+            # one sample: its mean is itself and its variance 0 (finite samples: the loop refuses others)
+            _merge_one(self.mean.reshape(-1), self.var.reshape(-1), self.count.reshape(1), batch.reshape(-1))
+            return
         batch_mean = np.mean(batch, axis=0)
         batch_var = np.var(batch, axis=0)
         batch_count = batch.shape[0]
@@ -95,9 +104,51 @@ class ReturnScaler:
         :param update: update the return and its moments (False: frozen, as for evaluation)
         :return: the scaled rewards, float32 (as VecNormalize returns them)
         """
+        if update and len(rewards) == 1:
+            scaled = np.empty(1, np.float32)
+            moments = self.moments
+            _scale_one(
+                self.returns,
+                moments.mean.reshape(1),
+                moments.var.reshape(1),
+                moments.count.reshape(1),
+                float(rewards[0]),
+                bool(dones[0]),
+                self.gamma,
+                scaled,
+            )
+            return scaled
         if update:
             self.returns = self.returns * self.gamma + rewards
             self.moments.update(self.returns)
         scaled = np.clip(rewards / np.sqrt(self.moments.var + EPSILON), -CLIP, CLIP).astype(np.float32)
         self.returns[dones] = 0
         return scaled
+
+
+# numpy's operations, in numpy's order: for one sample batch_mean = x, batch_var = 0, batch_count = 1
+_JIT = dict(cache=True, fastmath=False, error_model="numpy", nogil=True)
+
+
+@numba.njit(**_JIT)
+def _merge_one(mean, var, count, x):  # pragma: no cover - compiled
+    """RunningMoments.update on a batch of one sample x (flat views of the arrays)."""
+    n = count[0]
+    total = n + 1
+    for j in range(mean.shape[0]):
+        delta = x[j] - mean[j]
+        m_2 = var[j] * n + 0.0 + delta * delta * n * 1 / total
+        mean[j] = mean[j] + delta * 1 / total
+        var[j] = m_2 / total
+    count[0] = total
+
+
+@numba.njit(**_JIT)
+def _scale_one(returns, mean, var, count, reward, done, gamma, out):  # pragma: no cover - compiled
+    """ReturnScaler.scale for one env: z <- gamma z + r, the moments take z, r / sqrt(var + eps) clipped."""
+    returns[0] = returns[0] * gamma + reward
+    _merge_one(mean, var, count, returns)
+    scaled = reward / np.sqrt(var[0] + EPSILON)
+    out[0] = min(max(scaled, -CLIP), CLIP)
+    if done:
+        returns[0] = 0.0

@@ -509,10 +509,12 @@ class OnlineActorCritic(BaseAlgorithm):
         # none waits). mu and V of those states come from the same forward passes as mu(S_t) and
         # V(S_{t+1}), with the same weights, and a learner may reuse them: actor_rows and
         # critic_rows say where each env's oldest state is in those passes.
+        # (A learner that does not reuse them is asked for mu(S_t) and V(S_{t+1}) only.)
         obs = self._last_obs
         assert isinstance(obs, np.ndarray)
-        heads = [pending[i][0][0] if pending[i] else obs[i : i + 1] for i in range(n_envs)]
-        waiting = [i for i in range(n_envs) if pending[i]]
+        reuse = learner.reuses_passes
+        heads = [pending[i][0][0] if pending[i] else obs[i : i + 1] for i in range(n_envs)] if reuse else []
+        waiting = [i for i in range(n_envs) if pending[i]] if reuse else []
         actor_rows = self._env_rows
         if waiting:
             actor_rows = actor_rows.copy()
@@ -558,7 +560,7 @@ class OnlineActorCritic(BaseAlgorithm):
                     next_obs[i] = infos[i]["terminal_observation"]
                     if not np.isfinite(next_obs[i]).all():
                         self._refuse_env_output(next_obs, rewards, "terminal observation")
-        next_values, finite = learner.values(np.concatenate([next_obs, *heads]))
+        next_values, finite = learner.values(np.concatenate([next_obs, *heads]) if reuse else next_obs)
         self._check_finite(finite, "critic", "V(S') is", next_values[:n_envs], hint=False)
 
         # Each env's estimator hands out the targets that became ready, oldest first, each paired
@@ -591,7 +593,11 @@ class OnlineActorCritic(BaseAlgorithm):
                 sample_actions,
                 np.array([s[2] for s in samples]),
                 self.exploration_stds if every_env else self.exploration_stds[envs],
-                None if r > 0 else (critic_rows, actor_rows) if every_env else (critic_rows[envs], actor_rows[envs]),
+                None
+                if r > 0 or not reuse
+                else (critic_rows, actor_rows)
+                if every_env
+                else (critic_rows[envs], actor_rows[envs]),
             )
 
         per_step = self.exploration_decay_per == "step"
@@ -611,9 +617,11 @@ class OnlineActorCritic(BaseAlgorithm):
             np.maximum(self.exploration_std_min, self.exploration_stds * self.exploration_decay, out=self.exploration_stds)
         if any_done or per_step:
             self._stds_column = self.exploration_stds.astype(np.float32)[:, None]
-            self.policy.exploration_std = float(self.exploration_stds[0])
+            # a plain attribute: nn.Module's __setattr__ would look for a parameter of that name first
+            self.policy.__dict__["exploration_std"] = float(self.exploration_stds[0])
         if learner.stds is not None:
-            self._stats["learned_std"] += float(learner.stds[:n_envs].mean())
+            acted_stds = learner.stds[:n_envs].ravel().tolist()  # numpy's mean costs more than a small update
+            self._stats["learned_std"] += sum(acted_stds) / len(acted_stds)
             self._stats["learned_std_steps"] += 1
         self._last_obs = new_obs  # type: ignore[assignment]
         self._last_episode_starts = dones
@@ -696,11 +704,11 @@ class OnlineActorCritic(BaseAlgorithm):
         :return: whether a step was taken
         """
         assert self._learner is not None
-        active = np.flatnonzero(weights)
-        if active.size == 0:
-            return False
         n_samples = len(weights)
-        if active.size < n_samples:
+        if not weights.all():
+            active = np.flatnonzero(weights)
+            if active.size == 0:
+                return False
             obs, actions, weights = obs[active], actions[active], weights[active]
             rows = None if rows is None else rows[active]
         actor_loss = self._learner.actor_step(obs, actions, weights, n_samples, rows)

@@ -294,15 +294,28 @@ class OnlineActorCriticPolicy(BasePolicy):
         )
         return data
 
+    def __getstate__(self) -> dict[str, Any]:
+        state = super().__getstate__()
+        # numpy views of the tensors: a copy or a pickle would hold copies, not views
+        state.pop("_observation_moments", None)
+        return state
+
     def update_observation_statistics(self, obs: np.ndarray) -> None:
         """
         Merge a batch of raw observations into the running statistics (``normalize_observations="running"``).
 
         :param obs: raw observations, shape (n, obs_dim)
         """
-        arrays = [self.obs_mean, self.obs_var, self.obs_count]
-        if self.obs_mean.device.type == "cpu":
-            RunningMoments(arrays=tuple(t.numpy() for t in arrays)).update(obs)  # in place, through views
+        buffers = self._buffers  # by name: nn.Module's attribute lookup is slow, and this runs at every step
+        arrays = [buffers["obs_mean"], buffers["obs_var"], buffers["obs_count"]]
+        kept = self.__dict__.get("_observation_moments")
+        if kept is not None and all(a is b for a, b in zip(kept[0], arrays, strict=True)):
+            kept[1].update(obs)  # the views of the same tensors
+        elif arrays[0].device.type == "cpu":
+            # in place, through views of the tensors (kept while the tensors are the same)
+            kept = (arrays, RunningMoments(arrays=tuple(t.numpy() for t in arrays)))
+            self.__dict__["_observation_moments"] = kept
+            kept[1].update(obs)
         else:
             copies = tuple(t.cpu().numpy() for t in arrays)
             RunningMoments(arrays=copies).update(obs)
