@@ -138,7 +138,7 @@ class AC(OnlineActorCritic):
         # scheduled sigma its gradient is that of (delta / sigma^2) 0.5 ||mu - A||^2
         assert self._learner is not None
         n_samples = len(advantages)
-        if not advantages.all():  # the samples with delta = 0 have no gradient
+        if 0.0 in advantages.tolist():  # the samples with delta = 0 have no gradient (a list: numpy's all() is slower)
             active = np.flatnonzero(advantages)
             if active.size == 0:
                 return

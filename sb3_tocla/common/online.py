@@ -705,7 +705,7 @@ class OnlineActorCritic(BaseAlgorithm):
         """
         assert self._learner is not None
         n_samples = len(weights)
-        if not weights.all():
+        if 0.0 in weights.tolist():  # a list: numpy's all() costs more than a small update
             active = np.flatnonzero(weights)
             if active.size == 0:
                 return False
