@@ -10,9 +10,13 @@ Three measurements, interleaved in rounds (the machines are noisy: medians, and 
   steps/s that the compiled updates allow by themselves;
 - **learn()**: the same model learning on (the default 400-300 networks, Adam, compiled updates).
 
-The ratio learn() / kernels alone says how much of a step the kernels are.
+The ratio learn() / kernels alone says how much of a step the kernels are. ``--recipe`` does the same
+for the five algorithms with the streaming recipe (128-128, layer norm, ObGD, running normalisation;
+``--env`` chooses the task): there the kernels are small and the rest of the step is the Python loop
+and the environment.
 
     python benchmarks/memory_floor.py --steps 3000 --rounds 3 --output benchmarks/results/memory_floor.json
+    python benchmarks/memory_floor.py --recipe --env HalfCheetah-v5 --output benchmarks/results/recipe_floor.json
 """
 
 from __future__ import annotations
@@ -28,7 +32,7 @@ import torch
 
 torch.set_num_threads(1)
 
-from sb3_tocla import AC, CACLA, FAC, TOCLA  # noqa: E402
+from sb3_tocla import AC, CACLA, FAC, TOCLA, StreamAC  # noqa: E402
 from sb3_tocla.common import online  # noqa: E402
 
 ENV_ID = "MountainCarContinuous-v0"
@@ -98,9 +102,10 @@ class Recorder:
         online.make_learner = self._make
 
 
-def record(algo, steps: int):
+def record(algo, steps: int, env_id: str = ENV_ID, recipe: bool = False):
     """A model after a warm-up, its learner, and the learner calls of ``steps`` steps of its learn()."""
-    model = algo("MlpPolicy", ENV_ID, seed=0)
+    kwargs = dict(recipe="streaming") if recipe and algo is not StreamAC else {}
+    model = algo("MlpPolicy", env_id, seed=0, **kwargs)
     model.learn(300)
     with Recorder() as recorder:
         model.learn(steps, reset_num_timesteps=False)
@@ -123,10 +128,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=3000)
     parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--recipe", action="store_true", help="the streaming recipe's models, and StreamAC")
+    parser.add_argument("--env", default=ENV_ID)
     parser.add_argument("--output", default=None, help="JSON file for the figures")
     args = parser.parse_args()
 
-    subjects = {algo.__name__: record(algo, args.steps) for algo in (AC, CACLA, FAC, TOCLA)}
+    algos = (AC, CACLA, FAC, TOCLA, StreamAC) if args.recipe else (AC, CACLA, FAC, TOCLA)
+    subjects = {algo.__name__: record(algo, args.steps, args.env, args.recipe) for algo in algos}
     bandwidths: dict[str, list[float]] = {}
     learn_rates: dict[str, list[float]] = {name: [] for name in subjects}
     kernel_rates: dict[str, list[float]] = {name: [] for name in subjects}
@@ -154,7 +162,8 @@ def main() -> None:
         info = dict(python=platform.python_version(), torch=torch.__version__, numba=numba.__version__)
         bw = {name: float(np.median(rates)) for name, rates in bandwidths.items()}
         with open(args.output, "w") as f:
-            json.dump(dict(info=info, steps=args.steps, rounds=args.rounds, bandwidth_gb_s=bw, results=rows), f, indent=1)
+            settings = dict(env=args.env, recipe=args.recipe, steps=args.steps, rounds=args.rounds)
+            json.dump(dict(info=info, settings=settings, bandwidth_gb_s=bw, results=rows), f, indent=1)
 
 
 if __name__ == "__main__":
