@@ -23,12 +23,14 @@ import numpy as np
 SCRIPT = Path(__file__).resolve().parent / "steps_per_second.py"
 
 
-def run_once(tree: Path, steps: int, autograd: bool) -> dict[str, float]:
+def run_once(tree: Path, steps: int, autograd: bool, recipe: bool = False) -> dict[str, float]:
     with tempfile.TemporaryDirectory() as folder:
         output = Path(folder) / "rates.json"
         command = [sys.executable, str(SCRIPT), "--steps", str(steps), "--rounds", "1", "--output", str(output)]
         if autograd:
             command.append("--autograd")
+        if recipe:
+            command.append("--recipe")
         env = dict(os.environ, PYTHONPATH=str(tree.resolve()), OMP_NUM_THREADS="1")
         # run from the tree, so that its own package is imported and not the installed one
         subprocess.run(command, cwd=tree, env=env, check=True, stdout=subprocess.DEVNULL)
@@ -43,6 +45,7 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--steps", type=int, default=2000, help="steps per timed learn() call")
     parser.add_argument("--autograd", action="store_true", help="also time fast_updates=False")
+    parser.add_argument("--recipe", action="store_true", help="also time the streaming recipe and StreamAC")
     parser.add_argument("--output", type=Path, default=None, help="JSON file for the figures")
     args = parser.parse_args()
 
@@ -50,7 +53,7 @@ def main() -> None:
     for r in range(args.rounds):
         order = ("before", "after") if r % 2 == 0 else ("after", "before")
         for label in order:
-            for name, value in run_once(getattr(args, label), args.steps, args.autograd).items():
+            for name, value in run_once(getattr(args, label), args.steps, args.autograd, args.recipe).items():
                 rates[label].setdefault(name, []).append(value)
         print(f"round {r + 1} of {args.rounds} done", file=sys.stderr)
     rows = []
