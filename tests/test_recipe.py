@@ -650,3 +650,25 @@ def test_observation_statistics_update_the_tensors_of_a_copied_policy():
     assert model.policy.obs_count.item() == count
     model.policy.update_observation_statistics(np.full((1, 3), 5.0))
     np.testing.assert_array_equal(copied.obs_mean.numpy(), model.policy.obs_mean.numpy())
+
+
+@pytest.mark.parametrize("recipe", [None, "streaming"])
+def test_learner_that_reuses_no_pass_is_asked_for_the_current_states_only(monkeypatch, recipe):
+    # TOCLA's oldest waiting state rides along in the forward passes only for a learner that reuses them
+    sizes = []
+
+    def wrap(learner):
+        for name in ("means", "values"):
+            method = getattr(learner, name)
+
+            def recorded(obs, _method=method):
+                sizes.append(len(obs))
+                return _method(obs)
+
+            setattr(learner, name, recorded)
+
+    patch_learner(monkeypatch, wrap)
+    model = TOCLA("MlpPolicy", "Pendulum-v1", recipe=recipe, seed=0, policy_kwargs=SMALL_NET)
+    model.learn(50)
+    assert type(model._learner).__name__ == ("CompiledObGDLearner" if recipe else "CompiledLearner")
+    assert set(sizes) == ({1} if recipe else {1, 2})
