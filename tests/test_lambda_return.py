@@ -305,3 +305,80 @@ def test_fac_learns_with_a_horizon_longer_than_the_episode():
     model.learn(2500)
     assert model.num_timesteps == 2500
     assert all(math.isfinite(p.abs().max().item()) for p in model.policy.parameters())
+
+
+# ---- the compiled estimators: the same targets, bit for bit ----------------------------------------
+
+
+def compiled_stream(gamma, lam, horizon, transitions, state=None):
+    """The compiled K-bounded return's ready (index, target) pairs of each transition."""
+    from sb3_tocla.common.fast_lambda_return import KBoundedState, kbounded_step
+
+    if state is None:
+        state = KBoundedState.of(KBoundedLambdaReturn(gamma, lam, horizon))
+    indices, targets = np.zeros(horizon + 1, np.int64), np.zeros(horizon + 1)
+    out = []
+    for reward, value, terminated, truncated in transitions:
+        n = kbounded_step(
+            state.front_b, state.front_a, state.back, state.maps, state.sizes, reward, value, terminated, truncated,
+            gamma * lam, gamma * (1.0 - lam), horizon, indices, targets,
+        )  # fmt: skip
+        out.append([(int(i), float(g)) for i, g in zip(indices[:n], targets[:n], strict=True)])
+    return out, state
+
+
+def random_transitions(rng, n):
+    """Episodes of random lengths ending by termination or truncation, rewards and values of many magnitudes."""
+    transitions = []
+    for _ in range(n):
+        scale = 10.0 ** rng.integers(-3, 4)
+        end = rng.random()
+        transitions.append((rng.normal() * scale, rng.normal() * scale, end < 0.04, 0.04 <= end < 0.08))
+    return transitions
+
+
+@pytest.mark.parametrize("horizon", [1, 2, 3, 7, 20])
+@pytest.mark.parametrize("seed", range(3))
+def test_compiled_kbounded_return_equals_the_python_one(horizon, seed):
+    rng = np.random.default_rng(seed)
+    gamma, lam = float(rng.uniform(0.9, 1.0)), float(rng.uniform(0.1, 1.0))
+    transitions = random_transitions(rng, 600)
+    python = KBoundedLambdaReturn(gamma, lam, horizon)
+    expected = [python.step(*t) for t in transitions]
+    got, _ = compiled_stream(gamma, lam, horizon, transitions)
+    assert got == expected  # the same indices and float64 targets, exactly
+    assert sum(map(len, got)) + len(python) == len(transitions)  # each state's target once (or still waiting)
+
+
+def test_compiled_kbounded_state_converts_both_ways_mid_episode():
+    from sb3_tocla.common.fast_lambda_return import KBoundedState
+
+    rng = np.random.default_rng(7)
+    gamma, lam, horizon = 0.99, 0.8, 5
+    first = random_transitions(rng, 53) + [(1.0, 2.0, False, False)] * 3  # ends with states waiting
+    rest = random_transitions(rng, 200)
+    python = KBoundedLambdaReturn(gamma, lam, horizon)
+    for t in first:
+        python.step(*t)
+    assert len(python) > 0  # mid-episode, states waiting
+    got, state = compiled_stream(gamma, lam, horizon, rest, KBoundedState.of(python))
+    back = KBoundedLambdaReturn(gamma, lam, horizon)
+    state.into(back)
+    assert got == [python.step(*t) for t in rest]
+    assert (back._front, back._back, back._back_b, back._back_a, back._oldest) == (
+        python._front,
+        python._back,
+        python._back_b,
+        python._back_a,
+        python._oldest,
+    )
+
+
+def test_compiled_one_step_target_equals_the_python_one():
+    from sb3_tocla.common.fast_lambda_return import one_step_target
+
+    rng = np.random.default_rng(3)
+    python = OneStepReturn(0.97)
+    for reward, value, terminated, truncated in random_transitions(rng, 300):
+        [(_, expected)] = python.step(reward, value, terminated, truncated)
+        assert one_step_target(reward, value, terminated, 0.97) == expected
