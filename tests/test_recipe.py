@@ -669,6 +669,7 @@ def test_learner_that_reuses_no_pass_is_asked_for_the_current_states_only(monkey
 
     patch_learner(monkeypatch, wrap)
     model = TOCLA("MlpPolicy", "Pendulum-v1", recipe=recipe, seed=0, policy_kwargs=SMALL_NET)
+    model.use_fused_step = False  # the Python loop (the compiled step calls the kernels itself)
     model.learn(50)
     assert type(model._learner).__name__ == ("CompiledObGDLearner" if recipe else "CompiledLearner")
     assert set(sizes) == ({1} if recipe else {1, 2})

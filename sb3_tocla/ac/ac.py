@@ -131,6 +131,9 @@ class AC(OnlineActorCritic):
         # critic target: R_{t+1} + gamma V(S_{t+1})
         return OneStepReturn(self.gamma)
 
+    def _fused_actor_rule(self) -> str | None:
+        return "score"
+
     def _update_actor(
         self, obs: np.ndarray, actions: np.ndarray, advantages: np.ndarray, stds: np.ndarray, rows: np.ndarray | None
     ) -> None:

@@ -101,6 +101,10 @@ class CaclaActor:
         repeats, self._delta_variance = variance_scaled_repeats(advantages, self._delta_variance)
         return [(repeats > r).astype(np.float64) for r in range(int(repeats.max(initial=0)))]
 
+    def _fused_actor_rule(self) -> str | None:
+        # the compiled step has the plain rule only
+        return None if self._actor_replay is not None or self.variance_scaled else "cacla"
+
     def _on_episode_end(self, env_index: int) -> None:
         # the authors' variant: minibatch steps on MSE(mu(S), A) over replayed samples with delta > 0
         if self._actor_replay is None:

@@ -38,7 +38,7 @@ from sb3_tocla.common.checks import (
     check_saved_by,
     check_spaces,
 )
-from sb3_tocla.common.learners import DivergenceError, Learner, make_learner
+from sb3_tocla.common.learners import DivergenceError, Learner, ObGDLearner, make_learner
 from sb3_tocla.common.normalization import ReturnScaler
 from sb3_tocla.common.policies import MAX_SCALED_BOUND, OBSERVATION_NORMALIZATIONS, OnlineActorCriticPolicy
 from sb3_tocla.common.recipes import recipe_policy_kwargs, recipe_settings
@@ -230,6 +230,7 @@ class OnlineActorCritic(BaseAlgorithm):
         self._noise_rng = np.random.default_rng(seed)
         self._n_actor_updates = 0
         self._learner: Learner | None = None  # chosen by learn(): autograd or the compiled kernels
+        self._fused: Any = None  # the compiled step (fused_step.FusedStep), during a learn() it applies to
         # saved with the model, so that load() can refuse another algorithm's file
         self._algorithm_name = type(self).__name__
         self._reset_train_stats()
@@ -295,6 +296,17 @@ class OnlineActorCritic(BaseAlgorithm):
 
     #: the decay gamma * lambda of the learner's eligibility traces (0: none; StreamAC's are on)
     _trace_decay: float = 0.0
+
+    def _fused_actor_rule(self) -> str | None:
+        """
+        The actor rule's name for the compiled step (:mod:`sb3_tocla.common.fused_step`): ``"cacla"``
+        (a step toward A where delta > 0) or ``"score"`` (the policy-gradient score step), or None
+        where the rule has no compiled step (the Python loop then does every step).
+        """
+        return None
+
+    #: whether learn() may use the compiled step where it applies (False: always the Python loop)
+    use_fused_step: bool = True
 
     def _observe_transitions(
         self, obs: np.ndarray, rewards: list[float], next_obs: np.ndarray, terminated: list[bool]
@@ -431,6 +443,13 @@ class OnlineActorCritic(BaseAlgorithm):
         if reason is not None and self.policy.fast_updates and self.verbose >= 1:
             print(f"{type(self).__name__}: training with autograd, the compiled updates do not apply ({reason})")
         self._set_learning_rates()
+        self._fused = None
+        if self.use_fused_step and isinstance(self._learner, ObGDLearner):
+            # imported here, as the compiled ObGD learner is (numba kernels)
+            from sb3_tocla.common.fused_step import FusedStep, fused_unsupported_reason
+
+            if fused_unsupported_reason(self) is None:
+                self._fused = FusedStep(self)
         return total_timesteps, callback
 
     def _check_no_double_normalization(self) -> None:
@@ -451,7 +470,7 @@ class OnlineActorCritic(BaseAlgorithm):
 
     def _excluded_save_params(self) -> list[str]:
         # the learner holds (views of) the policy's tensors: made again by learn()
-        return [*super()._excluded_save_params(), "_learner", "_settings"]
+        return [*super()._excluded_save_params(), "_learner", "_settings", "_fused"]
 
     def _set_learning_rates(self) -> None:
         assert self._learner is not None
@@ -485,14 +504,36 @@ class OnlineActorCritic(BaseAlgorithm):
         )
         callback.on_training_start(locals(), globals())
         assert self.env is not None
-        with flush_denormals():
-            while self.num_timesteps < total_timesteps:
-                callback.on_rollout_start()
-                if not self._online_step(callback, log_interval):
-                    break
-                callback.on_rollout_end()
+        step = self._online_step if self._fused is None else self._fused_online_step
+        try:
+            with flush_denormals():
+                while self.num_timesteps < total_timesteps:
+                    callback.on_rollout_start()
+                    if not step(callback, log_interval):
+                        break
+                    callback.on_rollout_end()
+        finally:
+            self._end_fused_step()
         callback.on_training_end()
         return self
+
+    def _end_fused_step(self) -> None:
+        """Write the compiled step's state back to the model's Python objects, and drop it."""
+        if self._fused is not None:
+            self._fused.write_back()
+            self._fused = None
+
+    def save(self, path: str | pathlib.Path | io.BufferedIOBase, exclude=None, include=None) -> None:  # type: ignore[override]
+        """
+        Save the model (during ``learn()`` too, with the compiled step's state written back first).
+
+        :param path: the file (or a file-like object)
+        :param exclude: names of parameters to leave out, in addition to the defaults
+        :param include: names of parameters to save that would otherwise be left out
+        """
+        if self._fused is not None:
+            self._fused.write_back()
+        super().save(path, exclude, include)
 
     def _online_step(self, callback: BaseCallback, log_interval: int | None) -> bool:
         """One environment step of every env, and the updates it makes ready. False: stop training."""
@@ -630,6 +671,88 @@ class OnlineActorCritic(BaseAlgorithm):
 
         callback.update_locals(locals())
         return callback.on_step()
+
+    def _fused_online_step(self, callback: BaseCallback, log_interval: int | None) -> bool:
+        """
+        :meth:`_online_step` for one env with the compiled step (:mod:`sb3_tocla.common.fused_step`):
+        the same operations, the acting and the learning each in one compiled call.
+        """
+        assert self.env is not None and self.exploration_stds is not None and self._learner is not None
+        fused = self._fused
+        self._update_current_progress_remaining(self.num_timesteps, self._total_timesteps)
+        if self._scheduled_learning_rates:
+            self._set_learning_rates()
+
+        obs = self._last_obs
+        assert isinstance(obs, np.ndarray)
+        noise = self._noise_rng.standard_normal(self._action_low.shape, dtype=np.float32)
+        sigma = float(self.exploration_stds[0])
+        actions, learned_actions, finite, acted_std = fused.act(obs, noise, sigma)
+        if not finite:
+            self._check_finite(False, "actor", "its output is", fused.means, step=self.num_timesteps + 1, hint=False)
+
+        new_obs, rewards, dones, infos = self.env.step(actions.reshape((1, *self.action_space.shape)))
+        self.num_timesteps += 1
+        reward = float(rewards[0])
+        if not (math.isfinite(reward) and math.isfinite(new_obs.sum())):
+            self._refuse_env_output(new_obs, rewards)
+        self._update_info_buffer(infos, dones)
+
+        # the bootstrap state, as in _online_step
+        done = bool(dones[0])
+        terminated, truncated, next_obs = done, False, new_obs
+        if done and self.bootstrap_time_limits and infos[0].get("TimeLimit.truncated", False):
+            terminated, truncated = False, True
+            next_obs = new_obs.copy()
+            next_obs[0] = infos[0]["terminal_observation"]
+            if not np.isfinite(next_obs[0]).all():
+                self._refuse_env_output(next_obs, rewards, "terminal observation")
+        status, value = fused.learn(obs, learned_actions, reward, new_obs, next_obs, terminated, truncated, sigma)
+        if status:
+            self._refuse_fused_result(status, value)
+
+        per_step = self.exploration_decay_per == "step"
+        if done:
+            self._on_episode_end(0)
+            self._learner.episode_ended()
+            if not per_step:
+                self.exploration_stds[0] = max(self.exploration_std_min, self.exploration_stds[0] * self.exploration_decay)
+            self._episode_num += 1
+            if log_interval is not None and self._episode_num % log_interval == 0:
+                fused.write_back()
+                self.dump_logs()
+                fused.read_stats()
+        if per_step:
+            np.maximum(self.exploration_std_min, self.exploration_stds * self.exploration_decay, out=self.exploration_stds)
+        if done or per_step:
+            self._stds_column = self.exploration_stds.astype(np.float32)[:, None]
+            self.policy.__dict__["exploration_std"] = float(self.exploration_stds[0])
+        if fused.learns_std:
+            self._stats["learned_std"] += acted_std
+            self._stats["learned_std_steps"] += 1
+        self._last_obs = new_obs  # type: ignore[assignment]
+        self._last_episode_starts = dones
+        if self._vec_normalize_env is not None:
+            self._last_original_obs = self._vec_normalize_env.get_original_obs()
+
+        callback.update_locals(locals())
+        return callback.on_step()
+
+    def _refuse_fused_result(self, status: int, value: float) -> None:
+        """Raise the error :meth:`_online_step` raises for what the compiled step found not finite or invalid."""
+        from sb3_tocla.common.fused_step import ACTOR_NOT_FINITE, CRITIC_NOT_FINITE, INVALID_NORMAL, VALUE_NOT_FINITE
+
+        if status == VALUE_NOT_FINITE:
+            self._check_finite(False, "critic", "V(S') is", np.array([value]), hint=False)
+        if status == CRITIC_NOT_FINITE:
+            self._check_finite(False, "critic", "its loss is", value)
+        if status == ACTOR_NOT_FINITE:
+            self._check_finite(False, "actor", "its loss is", value)
+        if status == INVALID_NORMAL:
+            from sb3_tocla.common.fast_recipe import _INVALID_NORMAL
+
+            self._learner._check(_INVALID_NORMAL)  # type: ignore[union-attr]
+        raise AssertionError(f"unknown status {status} of the compiled step")
 
     def _refuse_env_output(self, obs: np.ndarray, rewards: np.ndarray, what: str = "observation") -> None:
         """

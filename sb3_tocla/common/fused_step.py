@@ -1,0 +1,345 @@
+"""The online loop's work of one environment step in two compiled calls, for the streaming recipe's common case.
+
+With the recipe's small networks the kernels of :mod:`sb3_tocla.common.fast_recipe` cost less than
+the Python around them: the loop's per-step bookkeeping, the return estimator, the statistics and
+the learner's argument checks. For one env, :class:`~sb3_tocla.common.fast_recipe.CompiledObGDLearner`
+and a critic learning online, :class:`FusedStep` does a step's work in two numba calls:
+
+- :meth:`FusedStep.act`: mu(S) (and the learned sigma(S)), A = mu + sigma noise, clipped to the box;
+- :meth:`FusedStep.learn`: the running statistics take S', the reward is scaled, V(S'), the return
+  estimator's update (TD(0) or the K-bounded lambda-return, :mod:`sb3_tocla.common.fast_lambda_return`),
+  and for every state whose target became ready, oldest first, the critic's step and the actor
+  rule's (the CACLA rule or the policy-gradient score step).
+
+They call the same kernels with the same arguments in the same order as the Python loop does, so
+a run is the same bit for bit with and without them (``tests/test_fused_step.py``). The Python
+loop stays the reference and the general case (several envs, autograd, replay, variance scaling,
+the paper's Adam learner); the loop around the env, the episode ends, the exploration schedule, the
+logging and the callbacks stay in Python.
+
+The waiting states and the estimator's state live in arrays during ``learn()`` and are written back
+to the model's Python objects (:meth:`FusedStep.write_back`) when ``learn()`` ends or the model is
+saved.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from typing import TYPE_CHECKING
+
+import numba
+import numpy as np
+
+from sb3_tocla.common.fast_lambda_return import KBoundedState, kbounded_step, one_step_target
+from sb3_tocla.common.fast_recipe import (
+    _INVALID_NORMAL,
+    CompiledObGDLearner,
+    _bundle_actor_step,
+    _bundle_critic_step,
+    _bundle_means,
+    _bundle_score_step,
+    _bundle_values,
+)
+from sb3_tocla.common.lambda_return import KBoundedLambdaReturn, OneStepReturn
+from sb3_tocla.common.normalization import _merge_one, _scale_one
+
+if TYPE_CHECKING:
+    from sb3_tocla.common.online import OnlineActorCritic
+
+__all__ = ["FusedStep", "fused_unsupported_reason"]
+
+_JIT = dict(cache=True, fastmath=False, error_model="numpy", nogil=True)
+
+#: actor rules: the CACLA rule (a step toward A where delta > 0), the policy-gradient score step
+RULES = {"cacla": 0, "score": 1}
+# what learn() reports
+OK, VALUE_NOT_FINITE, CRITIC_NOT_FINITE, ACTOR_NOT_FINITE, INVALID_NORMAL = 0, 1, 2, 3, 4
+# the slots of the statistics array: the loop's _stats entries, then its update counters
+STATS = ("critic_loss", "td_error", "positive", "samples", "actor_loss", "actor_steps")
+N_UPDATES, N_ACTOR_UPDATES = len(STATS), len(STATS) + 1
+
+
+@numba.njit(**_JIT)
+def _act(obs, noise, sigma, sampled, low, high, actor):  # pragma: no cover - compiled
+    """A = clip(mu(S) + s noise) with s the learned sigma(S) or the scheduled one; the mean of s, finite."""
+    means, stds, finite = _bundle_means(obs, actor)
+    n_act = means.shape[1]
+    actions = np.empty((1, n_act), dtype=np.float32)
+    learned = np.empty((1, n_act), dtype=np.float32)
+    std_sum = 0.0
+    for k in range(n_act):
+        s = stds[0, k] if stds.shape[0] > 0 else sigma
+        std_sum += np.float64(s)
+        a = means[0, k] + noise[k] * s
+        learned[0, k] = a
+        actions[0, k] = min(max(a, low[k]), high[k])
+    if not sampled:
+        learned[0, :] = actions[0, :]
+    return actions, learned, finite, std_sum / n_act, means
+
+
+@numba.njit(**_JIT)
+def _learn(
+    obs, action, reward, new_obs, next_obs, terminated, truncated,
+    running, obs_mean, obs_var, obs_count,
+    scaling, returns, ret_mean, ret_var, ret_count, gamma,
+    horizon, decay, value_weight, front_b, front_a, back, maps, sizes, indices, targets,
+    pending_obs, pending_actions, queue,
+    rule, sigmas, entropy_coef, trace_decay, critic_lr, critic_kappa, actor_lr, actor_kappa, critic, actor, stats, scaled,
+):  # fmt: skip  # pragma: no cover - compiled
+    """
+    One step's learning, as the Python loop does it (see the module's docstring); returns a status
+    and the value it concerns. ``horizon`` 0 is TD(0) (OneStepReturn), else the K-bounded return.
+    """
+    if running:
+        _merge_one(obs_mean, obs_var, obs_count, new_obs.ravel())
+    reward64 = np.float64(reward)
+    if scaling:
+        _scale_one(returns, ret_mean, ret_var, ret_count, reward64, terminated or truncated, gamma, scaled)
+        reward64 = np.float64(scaled[0])
+    values, finite = _bundle_values(next_obs, critic)
+    if not finite:
+        return VALUE_NOT_FINITE, values[0]
+    # the waiting (S, A): a ring buffer, queue = (index of the oldest, count)
+    capacity = pending_obs.shape[0]
+    slot = (queue[0] + queue[1]) % capacity
+    pending_obs[slot, :] = obs[0, :]
+    pending_actions[slot, :] = action[0, :]
+    queue[1] += 1
+    if horizon == 0:
+        targets[0] = one_step_target(reward64, values[0], terminated, gamma)
+        sizes[2] = 0 if (terminated or truncated) else sizes[2] + 1  # OneStepReturn's episode index
+        n_ready = 1
+    else:
+        n_ready = kbounded_step(front_b, front_a, back, maps, sizes, reward64, values[0], terminated, truncated,
+                                decay, value_weight, horizon, indices, targets)  # fmt: skip
+    weights = np.ones(1)
+    for r in range(n_ready):
+        head = queue[0]
+        queue[0] = (head + 1) % capacity
+        queue[1] -= 1
+        s_obs = pending_obs[head : head + 1]
+        s_action = pending_actions[head : head + 1]
+        target = targets[r : r + 1]
+        before, _ = _bundle_critic_step(s_obs, target, trace_decay, critic_lr, critic_kappa, critic)
+        advantage = target[0] - before[0]
+        critic_loss = 0.5 * (advantage * advantage) / 1
+        if not np.isfinite(critic_loss):
+            return CRITIC_NOT_FINITE, critic_loss
+        if rule == 0:
+            if advantage > 0.0:
+                loss, _ = _bundle_actor_step(s_obs, s_action, weights, 1.0, actor_lr, actor_kappa, actor)
+                if not np.isfinite(loss):
+                    return ACTOR_NOT_FINITE, loss
+                stats[N_ACTOR_UPDATES] += 1.0
+                stats[4] += loss
+                stats[5] += 1.0
+        elif advantage != 0.0:
+            advantages = np.full(1, advantage)
+            loss, status = _bundle_score_step(s_obs, s_action, advantages, sigmas, entropy_coef, 1.0, trace_decay,
+                                              actor_lr, actor_kappa, actor)  # fmt: skip
+            if status == _INVALID_NORMAL:
+                return INVALID_NORMAL, loss
+            if not np.isfinite(loss):
+                return ACTOR_NOT_FINITE, loss
+            stats[N_ACTOR_UPDATES] += 1.0
+            stats[4] += loss
+            stats[5] += 1.0
+        stats[N_UPDATES] += 1.0
+        stats[0] += critic_loss * 1
+        stats[1] += advantage
+        stats[2] += 1.0 if advantage > 0.0 else 0.0
+        stats[3] += 1.0
+    return OK, 0.0
+
+
+def fused_unsupported_reason(model: OnlineActorCritic) -> str | None:
+    """
+    Why :class:`FusedStep` does not apply to ``model``'s next ``learn()``, or None when it does.
+
+    :param model: the model, with its learner made for this ``learn()``
+    :return: the reason, or None
+    """
+    if model.n_envs != 1:
+        return "more than one env"
+    if type(model._learner) is not CompiledObGDLearner:
+        return "the learner is not CompiledObGDLearner"
+    if model._fused_actor_rule() is None:
+        return "the actor rule has no compiled step"
+    if not model._critic_learns_online:
+        return "the critic does not learn online"
+    estimator = model._return_estimators[0]
+    if type(estimator) not in (OneStepReturn, KBoundedLambdaReturn):
+        return "the return estimator has no compiled step"
+    if model._actor_learns_from not in ("executed", "sampled"):
+        return "unknown action to learn from"
+    return None
+
+
+class FusedStep:
+    """
+    A model's step work in compiled calls during one ``learn()`` (see the module's docstring).
+
+    :param model: the model; :func:`fused_unsupported_reason` must be None
+    """
+
+    def __init__(self, model: OnlineActorCritic) -> None:
+        learner = model._learner
+        assert isinstance(learner, CompiledObGDLearner)
+        self.model = model
+        self.learner = learner
+        self._sampled = model._actor_learns_from == "sampled"
+        self._rule = RULES[model._fused_actor_rule()]
+        self._entropy_coef = float(getattr(model, "entropy_coef", 0.0))
+        self._trace_decay = float(learner.trace_decay)
+        self._low, self._high = model._action_low, model._action_high
+        self._running = model._running_statistics
+        self._bind()
+        # the reward scaler's arrays
+        scaler = model._reward_scaler if model.scale_rewards else None
+        self._scaling = scaler is not None
+        if scaler is not None:
+            m = scaler.moments
+            self._ret = (scaler.returns, m.mean.reshape(1), m.var.reshape(1), m.count.reshape(1))
+        else:
+            self._ret = (np.zeros(1), np.zeros(1), np.ones(1), np.ones(1))
+        self._gamma = float(model.gamma)
+        # the estimator and the waiting states, from the model's Python objects
+        estimator = model._return_estimators[0]
+        if isinstance(estimator, KBoundedLambdaReturn):
+            self._horizon = estimator.horizon
+            self._decay, self._value_weight = estimator._decay, estimator._value_weight
+            self._state = KBoundedState.of(estimator)
+        else:
+            self._horizon, self._decay, self._value_weight = 0, 0.0, 0.0
+            self._state = KBoundedState(np.zeros(1), np.zeros(1), np.zeros(1), np.zeros(2), np.zeros(3, np.int64))
+            self._state.sizes[2] = estimator._index
+        capacity = max(1, self._horizon)
+        obs_dim, act_dim = learner._obs_dim, learner._act_dim
+        self._pending_obs = np.zeros((capacity, obs_dim))
+        self._pending_actions = np.zeros((capacity, act_dim), np.float32)
+        waiting = model._pending[0]
+        for i, (o, a) in enumerate(waiting):
+            self._pending_obs[i], self._pending_actions[i] = o.reshape(-1), a.reshape(-1)
+        self._queue = np.array([0, len(waiting)], np.int64)
+        self._indices, self._targets = np.zeros(capacity + 1, np.int64), np.zeros(capacity + 1)
+        self._sigmas = np.ones(1)
+        self._scaled = np.zeros(1, np.float32)
+        self.stats = np.zeros(len(STATS) + 2)
+        self.read_stats()
+        #: whether sigma is learned (the loop then logs the mean of the sigma acted with)
+        self.learns_std = learner._has_head
+
+    def _bind(self) -> None:
+        """Take the learner's bundles (again: after the optimisers' states or the statistics' tensors were replaced)."""
+        learner = self.learner
+        # every trace the kernels will use exists before the first call, so that the bundles stay the same
+        traced = self._trace_decay > 0.0
+        if traced:
+            for network in (learner._actor, learner._critic):
+                learner._commit(network, network.traces()[1], 1)
+        self._actor = learner._bundle(learner._actor, 1, traced and self._rule == RULES["score"])[0]
+        self._actor_plain = learner._bundle(learner._actor, 1)[0]
+        self._critic = learner._bundle(learner._critic, 1, traced)[0]
+        policy = learner.policy
+        # the running statistics, as flat views
+        if self._running:
+            moments = (policy.obs_mean.numpy(), policy.obs_var.numpy(), policy.obs_count.numpy())
+            self._obs_stats = (moments[0].reshape(-1), moments[1].reshape(-1), moments[2].reshape(1))
+        else:
+            self._obs_stats = (np.zeros(0), np.zeros(0), np.zeros(1))
+        self._bound = (policy.actor_optimizer.state, policy.critic_optimizer.state, policy._buffers.get("obs_mean"))
+
+    def _check_bindings(self) -> None:
+        policy = self.learner.policy
+        bound = self._bound
+        if (
+            policy.actor_optimizer.state is not bound[0]
+            or policy.critic_optimizer.state is not bound[1]
+            or policy._buffers.get("obs_mean") is not bound[2]
+        ):
+            self._bind()
+
+    def act(self, obs: np.ndarray, noise: np.ndarray, sigma: float) -> tuple[np.ndarray, np.ndarray, bool, float]:
+        """
+        The step's action.
+
+        :param obs: the raw observation S, shape (1, obs_dim)
+        :param noise: standard normal noise, float32, shape (1, act_dim)
+        :param sigma: the scheduled sigma (unused where sigma is learned)
+        :return: the clipped action, the action the actor rule learns from, whether mu (and sigma) are
+            finite, and the mean of the sigma acted with
+        """
+        self._check_bindings()
+        actions, learned, finite, std_mean, self.means = _act(
+            self.learner._obs(obs), noise.reshape(-1), np.float32(sigma), self._sampled, self._low, self._high,
+            self._actor_plain,
+        )  # fmt: skip
+        return actions, learned, finite, std_mean
+
+    def learn(
+        self,
+        obs: np.ndarray,
+        learned: np.ndarray,
+        reward: float,
+        new_obs: np.ndarray,
+        next_obs: np.ndarray,
+        terminated: bool,
+        truncated: bool,
+        sigma: float,
+    ) -> tuple[int, float]:
+        """
+        One step's learning (the estimator, the critic's and the actor rule's steps).
+
+        :param obs: the raw observation S the action was taken in, shape (1, obs_dim)
+        :param learned: the action the actor rule learns from, float32, shape (1, act_dim)
+        :param reward: the env's reward
+        :param new_obs: the raw S' the env returned (the statistics take it)
+        :param next_obs: the raw S' to bootstrap from (the terminal observation where a time limit's end is bootstrapped)
+        :param terminated: whether V(S') counts as 0
+        :param truncated: the episode was cut, not terminated
+        :param sigma: the scheduled sigma the action was drawn with
+        :return: a status (``OK`` or what was not finite) and the value concerned
+        """
+        learner = self.learner
+        obs, new_obs, next_obs = learner._obs(obs), learner._obs(new_obs), learner._obs(next_obs)
+        actor_group = learner.policy.actor_optimizer.param_groups[0]
+        critic_group = learner.policy.critic_optimizer.param_groups[0]
+        self._sigmas[0] = sigma
+        state = self._state
+        return _learn(
+            obs, learned, reward, new_obs, next_obs, terminated, truncated,
+            self._running, *self._obs_stats,
+            self._scaling, *self._ret, self._gamma,
+            self._horizon, self._decay, self._value_weight, state.front_b, state.front_a, state.back, state.maps,
+            state.sizes, self._indices, self._targets,
+            self._pending_obs, self._pending_actions, self._queue,
+            self._rule, self._sigmas, self._entropy_coef, self._trace_decay,
+            float(critic_group["lr"]), float(critic_group["kappa"]), float(actor_group["lr"]), float(actor_group["kappa"]),
+            self._critic, self._actor, self.stats, self._scaled,
+        )  # fmt: skip
+
+    def read_stats(self) -> None:
+        """Take the model's statistics and update counters again (after the logs were dumped and reset)."""
+        model = self.model
+        self.stats[:] = [*(model._stats[name] for name in STATS), model._n_updates, model._n_actor_updates]
+
+    def write_back(self) -> None:
+        """Put the statistics, the estimator's state and the waiting states into the model's Python objects."""
+        model = self.model
+        for i, name in enumerate(STATS):
+            model._stats[name] = float(self.stats[i])
+        model._n_updates = int(self.stats[N_UPDATES])
+        model._n_actor_updates = int(self.stats[N_ACTOR_UPDATES])
+        estimator = model._return_estimators[0]
+        if isinstance(estimator, KBoundedLambdaReturn):
+            self._state.into(estimator)
+        else:
+            estimator._index = int(self._state.sizes[2])
+        head, count = (int(x) for x in self._queue)
+        capacity = len(self._pending_obs)
+        waiting: deque = deque()
+        for i in range(count):
+            slot = (head + i) % capacity
+            waiting.append((self._pending_obs[slot : slot + 1].copy(), self._pending_actions[slot : slot + 1].copy()))
+        model._pending[0] = waiting

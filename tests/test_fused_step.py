@@ -1,0 +1,170 @@
+"""The compiled step (sb3_tocla/common/fused_step.py) against the Python loop: the same run, bit for bit."""
+
+import io
+
+import numpy as np
+import pytest
+import torch as th
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.logger import configure
+
+from sb3_tocla import AC, CACLA, FAC, TOCLA, StreamAC
+from sb3_tocla.common import online
+from sb3_tocla.common.fused_step import fused_unsupported_reason
+
+ALGOS = [AC, CACLA, FAC, TOCLA, StreamAC]
+
+
+def make(algo, env="Pendulum-v1", fused=True, seed=3, **kwargs):
+    recipe = {} if algo is StreamAC else {"recipe": "streaming"}
+    model = algo("MlpPolicy", make_vec_env(env, n_envs=1, seed=seed), seed=seed, **recipe, **kwargs)
+    model.use_fused_step = fused
+    return model
+
+
+class Record(BaseCallback):
+    """Every step's executed action and reward, as a callback sees them."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.seen: list[tuple] = []
+
+    def _on_step(self) -> bool:
+        self.seen.append((self.locals["actions"].copy(), float(self.locals["rewards"][0])))
+        return True
+
+
+def state(model) -> dict:
+    """What a run leaves behind: the parameters, the optimisers' traces, the statistics and the loop's state."""
+    out = {f"p/{k}": v.numpy().copy() for k, v in model.policy.state_dict().items()}
+    for name in ("actor_optimizer", "critic_optimizer"):
+        for i, entry in getattr(model.policy, name).state_dict()["state"].items():
+            for key, value in entry.items():
+                out[f"{name}/{i}/{key}"] = value.numpy().copy() if isinstance(value, th.Tensor) else value
+    out["stats"] = dict(model._stats)
+    out["counts"] = (model._n_updates, model._n_actor_updates, model.num_timesteps, model._episode_num)
+    out["sigma"] = model.exploration_stds.tolist()
+    out["pending"] = [(o.tolist(), a.tolist()) for o, a in model._pending[0]]
+    out["estimator"] = dict(vars(model._return_estimators[0]))
+    out["last_obs"] = np.asarray(model._last_obs).copy()
+    if model._reward_scaler is not None:
+        out["returns"] = model._reward_scaler.returns.tolist(), float(model._reward_scaler.moments.var)
+    return out
+
+
+def assert_same(a: dict, b: dict) -> None:
+    assert a.keys() == b.keys()
+    for key in a:
+        if isinstance(a[key], np.ndarray):
+            np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+        else:
+            assert a[key] == b[key], key
+
+
+def run(model, parts, **learn_kwargs):
+    record = Record()
+    for steps in parts:
+        model.learn(steps, callback=record, reset_num_timesteps=False, **learn_kwargs)
+    return record.seen
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_compiled_step_is_the_python_loop_bit_for_bit(algo):
+    # several learn() calls that end mid-episode (FAC's and TOCLA's states waiting), episode ends, logs
+    runs = []
+    for fused in (True, False):
+        model = make(algo, fused=fused)
+        model.set_logger(configure(None, []))
+        seen = run(model, [450, 170, 380], log_interval=1)
+        runs.append((seen, state(model)))
+    (seen_a, state_a), (seen_b, state_b) = runs
+    assert len(seen_a) == len(seen_b) == 1000
+    for (action_a, reward_a), (action_b, reward_b) in zip(seen_a, seen_b, strict=True):
+        np.testing.assert_array_equal(action_a, action_b)
+        assert reward_a == reward_b
+    assert_same(state_a, state_b)
+
+
+@pytest.mark.parametrize("algo", [AC, TOCLA])
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        dict(bootstrap_time_limits=True),
+        dict(normalize_observations="bounds", scale_rewards=False),
+        dict(exploration_decay_per="episode", actor_learning_rate=lambda p: 0.5 + 0.5 * p),
+    ],
+)
+def test_compiled_step_is_the_python_loop_with_other_settings(algo, kwargs):
+    # Pendulum's time limit: bootstrapped from the terminal observation in the first case
+    states = []
+    for fused in (True, False):
+        model = make(algo, fused=fused, **kwargs)
+        run(model, [430, 200])
+        states.append(state(model))
+    assert_same(*states)
+
+
+def test_compiled_step_on_mujoco_observations():
+    # float64 observations, six actions, terminations (Hopper falls)
+    pytest.importorskip("mujoco")
+    states = []
+    for fused in (True, False):
+        model = make(TOCLA, env="Hopper-v5", fused=fused)
+        run(model, [700])
+        states.append(state(model))
+        assert model._episode_num > 0
+    assert_same(*states)
+
+
+def test_the_compiled_step_is_used_where_it_applies(monkeypatch):
+    calls = []
+    step = online.OnlineActorCritic._fused_online_step
+    monkeypatch.setattr(online.OnlineActorCritic, "_fused_online_step", lambda self, *a: calls.append(1) or step(self, *a))
+    make(TOCLA).learn(20)
+    assert len(calls) == 20
+    # and where it does not: two envs, the paper's learner, autograd, variance scaling
+    model = TOCLA("MlpPolicy", make_vec_env("Pendulum-v1", n_envs=2, seed=0), recipe="streaming", seed=0)
+    model.learn(20)
+    assert fused_unsupported_reason(model) == "more than one env"
+    TOCLA("MlpPolicy", "Pendulum-v1", seed=0).learn(20)
+    make(TOCLA, policy_kwargs=dict(fast_updates=False)).learn(20)
+    make(CACLA, variance_scaled=True).learn(20)
+    assert len(calls) == 20
+
+
+def test_save_during_learn_writes_the_waiting_states():
+    # a checkpoint taken mid-episode holds what the Python loop would have saved
+    files = []
+
+    class SaveAt(BaseCallback):
+        def _on_step(self) -> bool:
+            if self.num_timesteps == 130:
+                buffer = io.BytesIO()
+                self.model.save(buffer)
+                files.append(buffer)
+            return True
+
+    for fused in (True, False):
+        model = make(TOCLA, fused=fused)
+        model.learn(200, callback=SaveAt())
+    loaded = []
+    for buffer in files:
+        buffer.seek(0)
+        model = TOCLA.load(buffer, env=make_vec_env("Pendulum-v1", n_envs=1, seed=3))
+        assert len(model._pending[0]) > 0
+        loaded.append(state(model))
+    assert_same(*loaded)
+
+
+def test_compiled_step_reports_divergence_as_the_python_loop_does():
+    messages = []
+    for fused in (True, False):
+        model = make(AC, fused=fused)
+        with th.no_grad():
+            model.policy.critic[0].weight[0, 0] = float("nan")
+        with pytest.raises(online.DivergenceError) as error:
+            model.learn(10)
+        messages.append(str(error.value))
+    assert messages[0] == messages[1]
+    assert "The critic diverged at step 1" in messages[0]
