@@ -29,6 +29,8 @@ from typing import TYPE_CHECKING
 
 import numba
 import numpy as np
+from numba.core import types
+from numba.experimental import structref
 
 from sb3_tocla.common.fast_lambda_return import KBoundedState, kbounded_step, one_step_target
 from sb3_tocla.common.fast_recipe import (
@@ -153,6 +155,59 @@ def _learn(
     return OK, 0.0
 
 
+# What _learn reads besides a step's own inputs, as one numba struct (as fast_recipe's bundles): a
+# call then passes one object instead of some thirty arrays and settings.
+_FIELDS = (
+    "running", "obs_mean", "obs_var", "obs_count",
+    "scaling", "returns", "ret_mean", "ret_var", "ret_count", "gamma",
+    "horizon", "decay", "value_weight", "front_b", "front_a", "back", "maps", "sizes", "indices", "targets",
+    "pending_obs", "pending_actions", "queue",
+    "rule", "sigmas", "entropy_coef", "trace_decay", "critic", "actor", "stats", "scaled",
+)  # fmt: skip
+
+
+@structref.register
+class _StepStateType(types.StructRef):
+    def preprocess_fields(self, fields):
+        return tuple((name, types.unliteral(t)) for name, t in fields)
+
+
+class _StepState(structref.StructRefProxy):
+    """The arrays and settings of one FusedStep (see ``_FIELDS``)."""
+
+
+structref.define_proxy(_StepState, _StepStateType, list(_FIELDS))
+
+
+@numba.njit(cache=True)
+def _new_step_state(
+    running, obs_mean, obs_var, obs_count, scaling, returns, ret_mean, ret_var, ret_count, gamma,
+    horizon, decay, value_weight, front_b, front_a, back, maps, sizes, indices, targets,
+    pending_obs, pending_actions, queue, rule, sigmas, entropy_coef, trace_decay, critic, actor, stats, scaled,
+):  # fmt: skip  # pragma: no cover - compiled
+    return _StepState(
+        running, obs_mean, obs_var, obs_count, scaling, returns, ret_mean, ret_var, ret_count, gamma,
+        horizon, decay, value_weight, front_b, front_a, back, maps, sizes, indices, targets,
+        pending_obs, pending_actions, queue, rule, sigmas, entropy_coef, trace_decay, critic, actor, stats, scaled,
+    )  # fmt: skip
+
+
+@numba.njit(**_JIT)
+def _learn_step(
+    obs, action, reward, new_obs, next_obs, terminated, truncated, sigma, critic_lr, critic_kappa, actor_lr, actor_kappa, b
+):  # fmt: skip  # pragma: no cover - compiled
+    b.sigmas[0] = sigma
+    return _learn(
+        obs, action, reward, new_obs, next_obs, terminated, truncated,
+        b.running, b.obs_mean, b.obs_var, b.obs_count,
+        b.scaling, b.returns, b.ret_mean, b.ret_var, b.ret_count, b.gamma,
+        b.horizon, b.decay, b.value_weight, b.front_b, b.front_a, b.back, b.maps, b.sizes, b.indices, b.targets,
+        b.pending_obs, b.pending_actions, b.queue,
+        b.rule, b.sigmas, b.entropy_coef, b.trace_decay, critic_lr, critic_kappa, actor_lr, actor_kappa, b.critic,
+        b.actor, b.stats, b.scaled,
+    )  # fmt: skip
+
+
 def fused_unsupported_reason(model: OnlineActorCritic) -> str | None:
     """
     Why :class:`FusedStep` does not apply to ``model``'s next ``learn()``, or None when it does.
@@ -194,7 +249,6 @@ class FusedStep:
         self._trace_decay = float(learner.trace_decay)
         self._low, self._high = model._action_low, model._action_high
         self._running = model._running_statistics
-        self._bind()
         # the reward scaler's arrays
         scaler = model._reward_scaler if model.scale_rewards else None
         self._scaling = scaler is not None
@@ -229,6 +283,9 @@ class FusedStep:
         self.read_stats()
         #: whether sigma is learned (the loop then logs the mean of the sigma acted with)
         self.learns_std = learner._has_head
+        self._acted_raw: np.ndarray | None = None  # the raw observation act() took, and its checked array
+        self._acted: np.ndarray | None = None
+        self._bind()
 
     def _bind(self) -> None:
         """Take the learner's bundles (again: after the optimisers' states or the statistics' tensors were replaced)."""
@@ -249,6 +306,16 @@ class FusedStep:
         else:
             self._obs_stats = (np.zeros(0), np.zeros(0), np.zeros(1))
         self._bound = (policy.actor_optimizer.state, policy.critic_optimizer.state, policy._buffers.get("obs_mean"))
+        state = self._state
+        self._step_state = _new_step_state(
+            self._running, *self._obs_stats,
+            self._scaling, *self._ret, self._gamma,
+            self._horizon, self._decay, self._value_weight, state.front_b, state.front_a, state.back, state.maps,
+            state.sizes, self._indices, self._targets,
+            self._pending_obs, self._pending_actions, self._queue,
+            self._rule, self._sigmas, self._entropy_coef, self._trace_decay, self._critic, self._actor, self.stats,
+            self._scaled,
+        )  # fmt: skip
 
     def _check_bindings(self) -> None:
         policy = self.learner.policy
@@ -271,10 +338,10 @@ class FusedStep:
             finite, and the mean of the sigma acted with
         """
         self._check_bindings()
+        self._acted_raw, self._acted = obs, self.learner._obs(obs)
         actions, learned, finite, std_mean, self.means = _act(
-            self.learner._obs(obs), noise.reshape(-1), np.float32(sigma), self._sampled, self._low, self._high,
-            self._actor_plain,
-        )  # fmt: skip
+            self._acted, noise.reshape(-1), np.float32(sigma), self._sampled, self._low, self._high, self._actor_plain
+        )
         return actions, learned, finite, std_mean
 
     def learn(
@@ -302,21 +369,17 @@ class FusedStep:
         :return: a status (``OK`` or what was not finite) and the value concerned
         """
         learner = self.learner
-        obs, new_obs, next_obs = learner._obs(obs), learner._obs(new_obs), learner._obs(next_obs)
-        actor_group = learner.policy.actor_optimizer.param_groups[0]
-        critic_group = learner.policy.critic_optimizer.param_groups[0]
-        self._sigmas[0] = sigma
-        state = self._state
-        return _learn(
-            obs, learned, reward, new_obs, next_obs, terminated, truncated,
-            self._running, *self._obs_stats,
-            self._scaling, *self._ret, self._gamma,
-            self._horizon, self._decay, self._value_weight, state.front_b, state.front_a, state.back, state.maps,
-            state.sizes, self._indices, self._targets,
-            self._pending_obs, self._pending_actions, self._queue,
-            self._rule, self._sigmas, self._entropy_coef, self._trace_decay,
+        checked = learner._obs(new_obs)
+        next_obs = checked if next_obs is new_obs else learner._obs(next_obs)
+        # obs: the one act() took (checked there), when it is
+        obs = self._acted if obs is self._acted_raw else learner._obs(obs)
+        policy = learner.policy
+        actor_group = policy.actor_optimizer.param_groups[0]
+        critic_group = policy.critic_optimizer.param_groups[0]
+        return _learn_step(
+            obs, learned, reward, checked, next_obs, terminated, truncated, sigma,
             float(critic_group["lr"]), float(critic_group["kappa"]), float(actor_group["lr"]), float(actor_group["kappa"]),
-            self._critic, self._actor, self.stats, self._scaled,
+            self._step_state,
         )  # fmt: skip
 
     def read_stats(self) -> None:

@@ -722,10 +722,9 @@ class OnlineActorCritic(BaseAlgorithm):
                 fused.write_back()
                 self.dump_logs()
                 fused.read_stats()
-        if per_step:
-            np.maximum(self.exploration_std_min, self.exploration_stds * self.exploration_decay, out=self.exploration_stds)
+        if per_step:  # np.maximum's arithmetic on the one sigma (act() takes sigma itself: no column)
+            self.exploration_stds[0] = max(self.exploration_std_min, self.exploration_stds[0] * self.exploration_decay)
         if done or per_step:
-            self._stds_column = self.exploration_stds.astype(np.float32)[:, None]
             self.policy.__dict__["exploration_std"] = float(self.exploration_stds[0])
         if fused.learns_std:
             self._stats["learned_std"] += acted_std
