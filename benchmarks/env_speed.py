@@ -5,14 +5,15 @@ For each task, interleaved rounds time:
 - the bare environment: ``make_vec_env(env_id, n_envs=1)``, random actions, no normalisation (the
   baseline of goal 1), and the same env under SB3's ``VecNormalize``;
 - ``learn()`` of AC, CACLA, FAC, TOCLA with ``recipe="streaming"`` and StreamAC, normalisation
-  included (compiled updates);
+  included (the compiled step), and each again with ``use_fused_step = False`` (the Python loop
+  around the same compiled learner);
 - with ``--autograd``, each of them with ``fast_updates=False`` (autograd and ObGD's Python step),
   and SB3's ``A2C(n_steps=1)`` with the same 128-128 networks (goal 2), for fewer steps (they are
   slow; steps/s does not depend on the count once warm).
 
 One torch thread. The machines are noisy: the table gives medians over rounds, and each ratio is the
-median of the per-round ratios to the bare env's rate of the same round (or to the compiled model's
-rate for the autograd and A2C rows).
+median of the per-round ratios to the bare env's rate of the same round (for the Python-loop,
+autograd and A2C rows: to the compiled model's rate, TOCLA's for A2C).
 
     python benchmarks/env_speed.py --envs HalfCheetah-v5 Hopper-v5 Pendulum-v1 --rounds 3 --autograd \
         --output benchmarks/results/env_speed.json
@@ -69,6 +70,11 @@ def contenders(env_id: str, autograd: bool) -> dict[str, tuple[Callable[[int], N
     for name, algo in ALGORITHMS.items():
         kwargs = {} if algo is StreamAC else dict(recipe="streaming")
         runs[name] = (_learning(algo("MlpPolicy", make_vec_env(env_id, n_envs=1, seed=0), seed=0, **kwargs)), "env", False)
+    for name, algo in ALGORITHMS.items():  # the same without the compiled step
+        kwargs = {} if algo is StreamAC else dict(recipe="streaming")
+        model = algo("MlpPolicy", make_vec_env(env_id, n_envs=1, seed=0), seed=0, **kwargs)
+        model.use_fused_step = False
+        runs[f"{name} (Python loop)"] = (_learning(model), name, False)
     if autograd:
         for name, algo in ALGORITHMS.items():
             kwargs = {} if algo is StreamAC else dict(recipe="streaming")

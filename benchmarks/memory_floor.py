@@ -5,9 +5,9 @@ Three measurements, interleaved in rounds (the machines are noisy: medians, and 
 - **memory bandwidth** of one core: a compiled sum over a float32 array that fits in L2 (1 MiB)
   and over one that does not (64 MiB), and a compiled ``a += s * b`` (read and write) beyond L2;
 - **the kernels alone**: each algorithm's learner calls (``means``, ``values``, ``critic_step``,
-  ``actor_step``, the same arguments in the same order) recorded during a real ``learn()`` on
-  MountainCarContinuous-v0, then replayed with no environment and no loop around them: the
-  steps/s that the compiled updates allow by themselves;
+  ``actor_step``, ``score_step``, the same arguments in the same order) recorded during a real
+  ``learn()`` of the Python loop on MountainCarContinuous-v0, then replayed with no environment and
+  no loop around them: the steps/s that the compiled updates allow by themselves;
 - **learn()**: the same model learning on (the default 400-300 networks, Adam, compiled updates).
 
 The ratio learn() / kernels alone says how much of a step the kernels are. ``--recipe`` does the same
@@ -82,6 +82,8 @@ class Recorder:
         self._make = online.make_learner
 
     def __enter__(self) -> Recorder:
+        depth = [0]  # only the loop's own calls: a score step that calls actor_step is one call
+
         def make(policy, trace_decay=0.0):
             learner, reason = self._make(policy, trace_decay)
             self.learner = learner
@@ -89,8 +91,13 @@ class Recorder:
                 method = getattr(learner, name)
 
                 def recorded(*args, _method=method, _name=name):
-                    self.calls.append((_name, tuple(a.copy() if isinstance(a, np.ndarray) else a for a in args)))
-                    return _method(*args)
+                    if depth[0] == 0:
+                        self.calls.append((_name, tuple(a.copy() if isinstance(a, np.ndarray) else a for a in args)))
+                    depth[0] += 1
+                    try:
+                        return _method(*args)
+                    finally:
+                        depth[0] -= 1
 
                 setattr(learner, name, recorded)
             return learner, reason
@@ -107,8 +114,10 @@ def record(algo, steps: int, env_id: str = ENV_ID, recipe: bool = False):
     kwargs = dict(recipe="streaming") if recipe and algo is not StreamAC else {}
     model = algo("MlpPolicy", env_id, seed=0, **kwargs)
     model.learn(300)
+    model.use_fused_step = False  # the Python loop calls the learner (the compiled step calls the same kernels)
     with Recorder() as recorder:
         model.learn(steps, reset_num_timesteps=False)
+    model.use_fused_step = True
     learner = recorder.learner
     for name in CALLS:  # the learner's own methods again
         learner.__dict__.pop(name, None)
