@@ -93,6 +93,7 @@ def test_compiled_step_is_the_python_loop_bit_for_bit(algo):
         dict(bootstrap_time_limits=True),
         dict(normalize_observations="bounds", scale_rewards=False),
         dict(exploration_decay_per="episode", actor_learning_rate=lambda p: 0.5 + 0.5 * p),
+        dict(policy_kwargs=dict(learn_std=False, squash_mean=True)),  # AC: the scheduled sigma, a tanh mean
     ],
 )
 def test_compiled_step_is_the_python_loop_with_other_settings(algo, kwargs):
