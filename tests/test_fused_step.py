@@ -2,9 +2,11 @@
 
 import io
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
+from gymnasium import spaces
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.logger import configure
@@ -106,15 +108,33 @@ def test_compiled_step_is_the_python_loop_with_other_settings(algo, kwargs):
     assert_same(*states)
 
 
-def test_compiled_step_on_mujoco_observations():
-    # float64 observations, six actions, terminations (Hopper falls)
-    pytest.importorskip("mujoco")
+class Drift(gym.Env):
+    """float64 observations of 5 dimensions, 3 actions, and episodes that end by termination or time limit."""
+
+    observation_space = spaces.Box(-np.inf, np.inf, (5,), np.float64)
+    action_space = spaces.Box(-2.0, 2.0, (3,), np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.x = self.np_random.normal(size=5)
+        return self.x.copy(), {}
+
+    def step(self, action):
+        self.x = 0.95 * self.x + 0.1 * np.concatenate([action, action[:2]]) + 0.05 * self.np_random.normal(size=5)
+        reward = -float(np.sum(self.x**2))
+        return self.x.copy(), reward, bool(abs(self.x[0]) > 2.5), False, {}
+
+
+def test_compiled_step_on_float64_observations_and_terminations():
     states = []
     for fused in (True, False):
-        model = make(TOCLA, env="Hopper-v5", fused=fused)
-        run(model, [700])
+        recipe = dict(recipe="streaming")
+        env = make_vec_env(lambda: gym.wrappers.TimeLimit(Drift(), 60), n_envs=1, seed=5)
+        model = TOCLA("MlpPolicy", env, seed=5, bootstrap_time_limits=True, **recipe)
+        model.use_fused_step = fused
+        run(model, [700, 150])
         states.append(state(model))
-        assert model._episode_num > 0
+        assert model._episode_num > 5
     assert_same(*states)
 
 
