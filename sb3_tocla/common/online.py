@@ -662,15 +662,8 @@ class OnlineActorCritic(BaseAlgorithm):
             self.policy.__dict__["exploration_std"] = float(self.exploration_stds[0])
         if learner.stds is not None:
             acted_stds = learner.stds[:n_envs].ravel().tolist()  # numpy's mean costs more than a small update
-            self._stats["learned_std"] += sum(acted_stds) / len(acted_stds)
-            self._stats["learned_std_steps"] += 1
-        self._last_obs = new_obs  # type: ignore[assignment]
-        self._last_episode_starts = dones
-        if self._vec_normalize_env is not None:
-            self._last_original_obs = self._vec_normalize_env.get_original_obs()
-
-        callback.update_locals(locals())
-        return callback.on_step()
+            self._count_learned_std(sum(acted_stds) / len(acted_stds))
+        return self._finish_step(new_obs, dones, callback, locals())
 
     def _fused_online_step(self, callback: BaseCallback, log_interval: int | None) -> bool:
         """
@@ -727,14 +720,20 @@ class OnlineActorCritic(BaseAlgorithm):
         if done or per_step:
             self.policy.__dict__["exploration_std"] = float(self.exploration_stds[0])
         if fused.learns_std:
-            self._stats["learned_std"] += acted_std
-            self._stats["learned_std_steps"] += 1
+            self._count_learned_std(acted_std)
+        return self._finish_step(new_obs, dones, callback, locals())
+
+    def _count_learned_std(self, mean_std: float) -> None:
+        self._stats["learned_std"] += mean_std
+        self._stats["learned_std_steps"] += 1
+
+    def _finish_step(self, new_obs: np.ndarray, dones: np.ndarray, callback: BaseCallback, step_locals: dict) -> bool:
+        """The end of a step: the next observation, and the callbacks (which see the step's locals)."""
         self._last_obs = new_obs  # type: ignore[assignment]
         self._last_episode_starts = dones
         if self._vec_normalize_env is not None:
             self._last_original_obs = self._vec_normalize_env.get_original_obs()
-
-        callback.update_locals(locals())
+        callback.update_locals(step_locals)
         return callback.on_step()
 
     def _refuse_fused_result(self, status: int, value: float) -> None:
