@@ -18,7 +18,7 @@ import pathlib
 import sys
 import time
 from collections import deque
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from typing import Any, ClassVar, Protocol, TypeVar
 
 import numpy as np
@@ -523,7 +523,12 @@ class OnlineActorCritic(BaseAlgorithm):
             self._fused.write_back()
             self._fused = None
 
-    def save(self, path: str | pathlib.Path | io.BufferedIOBase, exclude=None, include=None) -> None:  # type: ignore[override]
+    def save(
+        self,
+        path: str | pathlib.Path | io.BufferedIOBase,
+        exclude: Iterable[str] | None = None,
+        include: Iterable[str] | None = None,
+    ) -> None:
         """
         Save the model (during ``learn()`` too, with the compiled step's state written back first).
 
