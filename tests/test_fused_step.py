@@ -189,3 +189,20 @@ def test_compiled_step_reports_divergence_as_the_python_loop_does():
         messages.append(str(error.value))
     assert messages[0] == messages[1]
     assert "The critic diverged at step 1" in messages[0]
+
+
+def test_compiled_step_stopped_by_a_callback_then_continued():
+    # learn() ends early mid-episode (the callback says stop); the next learn() goes on from the same state
+    class StopAt(BaseCallback):
+        def _on_step(self) -> bool:
+            return self.num_timesteps != 77
+
+    states = []
+    for fused in (True, False):
+        model = make(FAC, fused=fused)
+        model.learn(200, callback=StopAt())
+        assert model.num_timesteps == 77
+        assert len(model._pending[0]) > 0  # the K-bounded return's states are waiting
+        model.learn(100, reset_num_timesteps=False)
+        states.append(state(model))
+    assert_same(*states)
