@@ -35,6 +35,7 @@ torch.set_num_threads(1)
 from stable_baselines3 import A2C  # noqa: E402
 from stable_baselines3.common.env_util import make_vec_env  # noqa: E402
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize  # noqa: E402
+from steps_per_second import _cpu  # noqa: E402  (this folder's script: the machine's CPU name)
 
 from sb3_tocla import AC, CACLA, FAC, TOCLA, StreamAC  # noqa: E402
 
@@ -91,14 +92,6 @@ def contenders(env_id: str, autograd: bool) -> dict[str, tuple[Callable[[int], N
         )
         runs["A2C(n_steps=1) 128-128"] = (_learning(a2c), "TOCLA", True)
     return runs
-
-
-def _cpu() -> str:
-    try:
-        with open("/proc/cpuinfo") as f:
-            return next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
-    except (OSError, StopIteration):
-        return platform.processor()
 
 
 def measure(env_id: str, steps: int, slow_steps: int, rounds: int, autograd: bool) -> list[dict]:
