@@ -420,6 +420,11 @@ def _stop(pool: ProcessPoolExecutor) -> None:
         if process.is_alive():  # a fitness that handles SIGTERM and goes on
             process.kill()
             process.join()
+    # the pool's manager thread notices the dead processes and closes its wake-up pipe; until Python 3.12 the
+    # interpreter's exit can write to that pipe while it closes (an OSError printed at exit), so let it finish now
+    manager = pool._executor_manager_thread
+    if manager is not None:
+        manager.join(5.0)
 
 
 class _InlineExecutor(Executor):

@@ -150,6 +150,11 @@ def terminate_pool(pool: ProcessPoolExecutor) -> None:
     pool.shutdown(wait=False, cancel_futures=True)
     for worker in workers:
         worker.join()
+    # as gega's pool stop does: let the manager thread close its wake-up pipe before the interpreter exits,
+    # which before Python 3.12 can write to the pipe while it closes
+    manager = pool._executor_manager_thread
+    if manager is not None:
+        manager.join(5.0)
 
 
 class StoppableExecutor(Executor):
