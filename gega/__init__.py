@@ -8,6 +8,7 @@ from gega.core import GEGA, Candidate
 from gega.driver import Result, load_result, run
 from gega.fitness import FitnessByApproximation, Pruned, PruningError, run_seed
 from gega.genes import Gene
+from gega.peers import Peers
 
 __all__ = [
     "GEGA",
@@ -16,6 +17,7 @@ __all__ = [
     "CheckpointWarning",
     "FitnessByApproximation",
     "Gene",
+    "Peers",
     "Pruned",
     "PruningError",
     "Result",

@@ -8,8 +8,10 @@ import multiprocessing
 import os
 import pickle
 import re
+import shutil
 import signal
 import sys
+import tempfile
 import time
 import traceback
 from collections import deque
@@ -23,6 +25,7 @@ from typing import Any, NamedTuple
 from gega.checkpoint import Checkpoint, read
 from gega.core import GEGA, Candidate
 from gega.fitness import FitnessByApproximation, Pruned, PruningError, as_fitness, check_fitness, is_real, run_seed
+from gega.peers import Peers, peers_key
 
 __all__ = ["Result", "load_result", "run"]
 
@@ -113,7 +116,10 @@ class _Records:
     def run_for(
         self, candidate: Candidate, repeat: int, genome: dict[str, float], stop_at: float | None
     ) -> dict[str, Any] | None:
-        """The latest run record that answers this request, if any (a pruned run proved its own ``stop_at``)."""
+        """
+        The latest run record that answers this request, if any: a pruned run proved its ``stop_at``,
+        on its own or with its peers' partial results, which the peers' final results extend.
+        """
         for record in reversed(self.runs.get((candidate.index, repeat), [])):
             if self._same_genome(record, genome) and (
                 not record.get("pruned") or self.ga.bound_settles(record["stop_at"], stop_at)
@@ -243,6 +249,8 @@ def run(
     checkpoint: str | Path | None = None,
     resume: bool = False,
     prune: bool = True,
+    share_bounds: bool = True,
+    bounds_folder: str | Path | None = None,
     timeout: float | None = None,
     verbose: int = 1,
     metadata: dict[str, Any] | None = None,
@@ -261,7 +269,10 @@ def run(
     the child cannot be accepted; the population, every decision, the statistics and the best are
     those of the same study without pruning (docs/gega.md, "Pruning"). If a run raises
     :class:`~gega.PruningError`, pruning is turned off for good (recorded in the checkpoint) and
-    the study is replayed without it, re-running only what a pruned record cannot answer.
+    the study is replayed without it, re-running only what a pruned record cannot answer. When the
+    fitness shares its bounds, the runs of a candidate bound it together (``share_bounds``): more
+    runs stop, sooner, and the decisions are still those of the unpruned study; only the bounds
+    recorded for pruned genomes then depend on how the runs were scheduled.
 
     On an interrupt (Ctrl-C: ``KeyboardInterrupt``) or any other exception, the driver's own worker
     processes are terminated at once, the runs in flight are cancelled (not recorded: a resume runs
@@ -280,6 +291,14 @@ def run(
     :param prune: stop the runs of children that can no longer be accepted, when the fitness is
         prunable (``FitnessByApproximation(..., prunable=True)``); ignored otherwise. Not part of the
         checkpoint's settings: a study may be resumed with the other choice
+    :param share_bounds: with pruning and a fitness that shares its bounds
+        (``FitnessByApproximation(..., shares_bounds=True)``), let the runs of a candidate stop on
+        their partial results together (:class:`~gega.Peers`); False: each run on its own. Not part
+        of the checkpoint's settings
+    :param bounds_folder: where the runs share their partial results: a folder every worker sees
+        (a shared file system for a Dask cluster of several machines), in which the study makes
+        and at its end removes a temporary folder. None: the temporary folder of this machine,
+        which local worker processes (and a Dask cluster on this machine) see
     :param timeout: seconds a run may take (None: no limit), counted from when it is handed to a
         worker: with a timeout, at most ``workers`` runs are handed out at a time. A run past it is
         recorded as failed; in the driver's own pool its worker is killed and the pool replaced (the
@@ -310,11 +329,16 @@ def run(
     log = Checkpoint(checkpoint, header, resume) if checkpoint else None
     records = _Records(ga, fit.repeats, log.records if log else [])
     pruning = prune and fit.prunable and records.pruning_off is None
+    shared = None
+    if pruning and fit.shares_bounds and share_bounds:
+        if bounds_folder is not None:
+            Path(bounds_folder).mkdir(parents=True, exist_ok=True)
+        shared = tempfile.mkdtemp(prefix="gega-bounds-", dir=bounds_folder)
 
     bar = _progress(ga, verbose)
     try:
         with _WorkerPool(workers, executor, in_process=in_process) as pool:
-            evaluator = _Evaluator(ga, fit, records, log, pool, timeout)
+            evaluator = _Evaluator(ga, fit, records, log, pool, timeout, shared)
             while not ga.done:
                 invalid = evaluator.evaluate(_tell_recorded(ga, records, pruning))
                 if invalid is not None:
@@ -333,6 +357,8 @@ def run(
             bar.close()
         if log:
             log.close()
+        if shared is not None:
+            shutil.rmtree(shared, ignore_errors=True)
     return _result(ga, records)
 
 
@@ -512,9 +538,16 @@ class _Task(NamedTuple):
     seed: int
 
 
-def _timed_run(run_fn: Callable[..., Any], genome: dict[str, float], seed: int, stop_at: float | None) -> tuple[Any, float]:
+def _timed_run(
+    run_fn: Callable[..., Any], genome: dict[str, float], seed: int, stop_at: float | None, peers: Peers | None = None
+) -> tuple[Any, float]:
     start = time.perf_counter()
-    result = run_fn(genome, seed) if stop_at is None else run_fn(genome, seed, stop_at=stop_at)
+    if stop_at is None:
+        result = run_fn(genome, seed)
+    elif peers is None:
+        result = run_fn(genome, seed, stop_at=stop_at)
+    else:
+        result = run_fn(genome, seed, stop_at=stop_at, peers=peers)
     return result, time.perf_counter() - start
 
 
@@ -537,6 +570,7 @@ class _Evaluator:
     :param log: the checkpoint every new record is written to (None: no checkpoint)
     :param pool: where the runs go
     :param timeout: seconds a run may take from when it is handed to a worker (None: no limit)
+    :param shared: the folder where the runs of a candidate share their partial results (None: no sharing)
     """
 
     def __init__(
@@ -547,6 +581,7 @@ class _Evaluator:
         log: Checkpoint | None,
         pool: _WorkerPool,
         timeout: float | None = None,
+        shared: str | None = None,
     ) -> None:
         self.ga = ga
         self.fit = fit
@@ -554,6 +589,7 @@ class _Evaluator:
         self.log = log
         self.pool = pool
         self.timeout = timeout
+        self.shared = shared
         self._invalid: list[str] = []  # why pruning is not exact, as found out by the current evaluate()
 
     def evaluate(self, requests: list[tuple[Candidate, float | None]]) -> str | None:
@@ -581,8 +617,14 @@ class _Evaluator:
         tasks = []
         for c, stop_at in requests:
             genome = self.ga.genome(c)
-            missing = [r for r in range(self.fit.repeats) if self.records.run_for(c, r, genome, stop_at) is None]
+            known = [self.records.run_for(c, r, genome, stop_at) for r in range(self.fit.repeats)]
+            missing = [r for r, record in enumerate(known) if record is None]
             tasks += [_Task(c, stop_at, r, run_seed(self.ga.seed, c.index, r)) for r in missing]
+            if missing and self.shared is not None and stop_at is not None:
+                # the runs recorded before (a resume) are the missing runs' peers too
+                for r, record in enumerate(known):
+                    if record is not None and not record["error"]:
+                        self._peers(c, r).publish(record["result"])
             if not missing:  # every run was recorded before a kill, the fitness line was not
                 self._tell_if_complete(c, stop_at)
         return tasks
@@ -663,8 +705,12 @@ class _Evaluator:
             )
         return lost
 
+    def _peers(self, c: Candidate, repeat: int) -> Peers:
+        return Peers(self.shared, peers_key(c.index, self.ga.genome(c)), repeat, self.fit.repeats)  # type: ignore[arg-type]
+
     def _submit(self, task: _Task) -> Future:
-        return self.pool.submit(_timed_run, self.fit.run, self.ga.genome(task.candidate), task.seed, task.stop_at)
+        peers = None if self.shared is None or task.stop_at is None else self._peers(task.candidate, task.repeat)
+        return self.pool.submit(_timed_run, self.fit.run, self.ga.genome(task.candidate), task.seed, task.stop_at, peers)
 
     def _collect(self, future: Future, task: _Task, retry_lost: bool) -> bool:
         """Record a finished task; False if its worker died (then it is recorded only if not ``retry_lost``)."""

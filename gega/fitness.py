@@ -16,7 +16,8 @@ __all__ = ["FitnessByApproximation", "Pruned", "PruningError", "as_fitness", "ru
 class Pruned:
     """
     What a run of a prunable fitness returns when it stopped early: its partial result, which
-    already proves that the genome's fitness is no better than the ``stop_at`` it was given.
+    already proves that the genome's fitness is no better than the ``stop_at`` it was given (on its
+    own, or with the results of the candidate's other runs when the fitness shares its bounds).
 
     :param result: the partial result (JSON-serialisable, like a whole run's result)
     """
@@ -48,6 +49,14 @@ class FitnessByApproximation:
     are and returns a bound: a value the true fitness is no better than, itself no better than
     ``stop_at``. See docs/gega.md, "Pruning".
 
+    A prunable fitness may also share its bounds (``shares_bounds=True``): its runs then accept a
+    keyword ``peers`` too, a :class:`~gega.Peers` through which each publishes its partial result as
+    it goes and reads those of the candidate's other runs, so that a run may stop once its own
+    partial result *together with the others' latest* proves the fitness no better than ``stop_at``.
+    Each partial result published must be a beginning of what its run returns (the combined fitness
+    only grows as the runs go on), so that ``combine`` of the final results is still no better than
+    ``stop_at``. A run gets ``peers`` only with ``stop_at``, and may get none (sharing turned off).
+
     :param run: ``run(genome, seed) -> result``, one run (``run(genome, seed, stop_at=None)`` when
         ``prunable``); picklable for process pools, and its result JSON-serialisable (numbers, lists,
         dicts; numpy arrays are converted) for the checkpoint
@@ -59,6 +68,7 @@ class FitnessByApproximation:
     :param repeats: the number of runs, >= 1
     :param prunable: whether ``run`` takes ``stop_at`` and ``combine`` handles :class:`Pruned`
         results as described above
+    :param shares_bounds: whether ``run`` also takes ``peers`` (only with ``prunable``), as above
     """
 
     def __init__(
@@ -67,15 +77,19 @@ class FitnessByApproximation:
         combine: Callable[[list], float],
         repeats: int = 2,
         prunable: bool = False,
+        shares_bounds: bool = False,
     ) -> None:
         if not isinstance(repeats, int) or repeats < 1:
             raise ValueError(f"repeats must be an integer >= 1, got {repeats!r}")
+        if shares_bounds and not prunable:
+            raise ValueError("shares_bounds=True needs prunable=True: only a prunable fitness's runs have a bound to share")
         if not callable(run) or not callable(combine):
             raise TypeError("run and combine must be callables")
         self.run = run
         self.combine = combine
         self.repeats = repeats
         self.prunable = bool(prunable)
+        self.shares_bounds = bool(shares_bounds)
 
 
 def is_real(value: Any) -> bool:

@@ -108,6 +108,41 @@ def curve_run(genome: dict, seed: int, stop_at: float | None = None, returns=cur
     return curve
 
 
+def sharing_curve_run(genome: dict, seed: int, stop_at: float | None = None, peers=None, pause: float = 0.002):
+    """
+    curve_run whose runs share their bounds: after each episode (``pause`` seconds, so that parallel
+    runs overlap) it publishes its returns so far and stops once they, with its peers', prove the
+    fitness >= stop_at.
+    """
+    curve = curve_returns(genome, seed)
+    for e in range(1, CURVE_EPISODES + 1):
+        time.sleep(pause)
+        if stop_at is not None and max(curve[:e]) > 0.0:
+            raise PruningError(f"a return above B = 0: {max(curve[:e])}")
+        if peers is not None:
+            peers.publish(curve[:e])
+        theirs = [r for other in ([] if peers is None else peers.others()) for r in other]
+        if stop_at is not None and e < CURVE_EPISODES and -sum(curve[:e] + theirs) / CURVE_REPEATS >= stop_at:
+            return Pruned(curve[:e])
+    return curve
+
+
+def sharing_curve_study(
+    prune=True, share_bounds=True, workers=1, checkpoint=None, resume=False, seed=3, generations=40, batch=1, **kwargs
+):
+    """curve_study with runs that share their bounds."""
+    import gega
+
+    ga = gega.GEGA(curve_genes(), population_size=6, generations=generations, tournament_size=4, batch=batch, seed=seed)
+    fitness = FitnessByApproximation(
+        sharing_curve_run, curve_fitness, repeats=CURVE_REPEATS, prunable=True, shares_bounds=True
+    )
+    return gega.run(
+        ga, fitness, workers=workers, checkpoint=checkpoint, resume=resume, prune=prune, share_bounds=share_bounds,
+        verbose=0, **kwargs,
+    )  # fmt: skip
+
+
 def curve_fitness(results: list) -> float:
     """Equ. 16 with B = 0; with runs cut short, the bound (1/n) sum_i sum_{e <= k_i} (B - R_ie)."""
     if any(isinstance(r, Pruned) for r in results):

@@ -42,9 +42,10 @@ class SB3Fitness:
     approximation"): ``repeats`` learning runs of ``episodes`` episodes each, every run a fresh model
     and env with its own seed, scored by :func:`~sb3_tocla.tuning.area_to_best` of their returns.
 
-    It is prunable (docs/gega.md, "Pruning"): given ``stop_at``, a run ends as soon as its own
-    episodes prove the genome's fitness is at least ``stop_at`` (:func:`~sb3_tocla.tuning.area_lower_bound`),
-    which is exact as long as no episode's return exceeds ``best``. A run that sees one raises
+    It is prunable (docs/gega.md, "Pruning"): given ``stop_at``, a run ends as soon as its
+    episodes, with those its peers (the genome's other runs) have run so far, prove the genome's
+    fitness is at least ``stop_at`` (:func:`~sb3_tocla.tuning.area_lower_bound`), which is exact as
+    long as no episode's return exceeds ``best``. A run that sees one raises
     :class:`gega.PruningError`, and :func:`gega.run` goes on without pruning.
 
     The genome's values are constructor arguments of the algorithm (e.g. ``actor_learning_rate``).
@@ -106,22 +107,27 @@ class SB3Fitness:
             return getattr(importlib.import_module(ALGORITHMS[self.algo]), self.algo)
         return self.algo
 
-    def run(self, genome: dict[str, float], seed: int, stop_at: float | None = None) -> dict[str, Any] | gega.Pruned:
+    def run(
+        self, genome: dict[str, float], seed: int, stop_at: float | None = None, peers: gega.Peers | None = None
+    ) -> dict[str, Any] | gega.Pruned:
         """
         One learning run (:func:`~sb3_tocla.tuning.episodes.train_for_episodes`, as the experiments'
         learning runs): a fresh env and model, trained for exactly ``episodes`` episodes, or fewer
-        when ``stop_at`` is given and the episodes so far prove the genome's fitness is >= ``stop_at``.
+        when ``stop_at`` is given and the episodes so far (this run's, and its peers') prove the
+        genome's fitness is >= ``stop_at``.
 
         :param genome: constructor arguments of the algorithm, gene name -> value
         :param seed: the seed of the model and the env
         :param stop_at: end the run once its episodes prove the fitness is >= this (None: never);
             the episodes it runs are the same as without it
+        :param peers: the genome's other runs (with ``stop_at``; None: this run bounds on its own),
+            to which the run publishes its returns at the end of every episode
         :return: ``{"returns": [...], "steps": n}``, the return of each episode in order and the
             environment steps it learned from; wrapped in :class:`gega.Pruned` (with fewer than
             ``episodes`` returns) when it stopped early
         :raises gega.PruningError: with ``stop_at``, when an episode's return exceeds ``best``
         """
-        stop_early = None if stop_at is None else functools.partial(self._settled, stop_at)
+        stop_early = None if stop_at is None else functools.partial(self._settled, stop_at, peers)
         run = train_for_episodes(
             self.algorithm_class,
             self.env_id,
@@ -137,6 +143,8 @@ class SB3Fitness:
                 f"an episode returned {above_best!r} > best={self.best!r}: best is not an upper bound of the returns"
             )
         result = dict(returns=run.returns, steps=run.steps)
+        if peers is not None and not run.stopped_early:
+            peers.publish(result)  # all of it, for the peers still running
         return gega.Pruned(result) if run.stopped_early else result
 
     def _kwargs(self, genome: dict[str, float]) -> dict[str, Any]:
@@ -156,10 +164,19 @@ class SB3Fitness:
         """
         check_run(self.algorithm_class, self.env_id, self._kwargs(genome), env_kwargs=self.env_kwargs)
 
-    def _settled(self, stop_at: float, returns: list[float]) -> bool:
+    def _settled(self, stop_at: float, peers: gega.Peers | None, returns: list[float]) -> bool:
         # whether a run's episodes so far settle its outcome: a bound >= stop_at, or a return above B
-        # (which voids the bound, and run() raises)
-        return max(returns) > self.best or self.lower_bound([returns]) >= stop_at
+        # (which voids the bound, and run() raises); with peers, the bound counts their episodes too,
+        # unless one of them returned more than B (that run raises, and no bound holds)
+        if max(returns) > self.best:
+            return True
+        runs = [returns]
+        if peers is not None:
+            peers.publish(dict(returns=returns))
+            theirs = [list(p["returns"]) for p in peers.others()]
+            if all(r <= self.best for run in theirs for r in run):
+                runs += theirs
+        return self.lower_bound(runs) >= stop_at
 
     def lower_bound(self, returns: list[list[float]]) -> float:
         """
@@ -187,5 +204,8 @@ class SB3Fitness:
         return self.lower_bound(returns)
 
     def as_fitness(self) -> gega.FitnessByApproximation:
-        """The fitness for :func:`gega.run`: ``repeats`` runs of :meth:`run`, combined by :meth:`combine`, prunable."""
-        return gega.FitnessByApproximation(self.run, self.combine, self.repeats, prunable=True)
+        """
+        The fitness for :func:`gega.run`: ``repeats`` runs of :meth:`run`, combined by :meth:`combine`,
+        prunable, the runs of a genome sharing their bounds.
+        """
+        return gega.FitnessByApproximation(self.run, self.combine, self.repeats, prunable=True, shares_bounds=True)
