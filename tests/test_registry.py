@@ -8,6 +8,7 @@ from sb3_tocla import AC, CACLA, FAC, TOCLA, registry
 from sb3_tocla.experiments import cli as experiments_cli
 from sb3_tocla.experiments import paper
 from sb3_tocla.experiments.presets import VARIANTS
+from sb3_tocla.stream_ac import StreamAC
 from sb3_tocla.tuning import cli as tuning_cli
 from sb3_tocla.tuning import paper_genes, sb3_fitness
 from sb3_tocla.zoo import ALGORITHMS as ZOO_ALGORITHMS
@@ -92,5 +93,5 @@ def test_tuning_experiments_and_zoo_read_the_registry():
     algo = next(action for action in tuning_cli.build_parser()._actions if action.dest == "algo")
     assert set(algo.choices) == set(sb3_fitness.ALGORITHMS)
     # the Zoo
-    assert {spec.zoo_name: spec.algorithm_class for spec in SPECS} == ZOO_ALGORITHMS
-    assert comparison.ALGOS[: len(SPECS)] == tuple(ZOO_ALGORITHMS)
+    assert {**{spec.zoo_name: spec.algorithm_class for spec in SPECS}, "stream_ac": StreamAC} == ZOO_ALGORITHMS
+    assert comparison.ALGOS[: len(ZOO_ALGORITHMS)] == tuple(ZOO_ALGORITHMS)

@@ -14,8 +14,10 @@ import yaml
 from sb3_tocla import TOCLA
 from sb3_tocla.experiments.paper import TABLE_III
 from sb3_tocla.tuning.search_spaces import LEARNING_RATE_RANGE
+from sb3_tocla.version import __version__
 from sb3_tocla.zoo import ALGORITHMS, _train_args, comparison, hyperparams_file, main, register, sample_params
 from sb3_tocla.zoo.curves import RunCurve, merge_episodes, return_at, solve_step, training_curve
+from sb3_tocla.zoo.suite import LONG_RUNS, SUITE, eval_freq, run_steps
 
 ENV = "MountainCarContinuous-v0"
 # keys of a Zoo hyper-parameter entry that the Zoo itself reads, not the algorithm's constructor
@@ -38,18 +40,37 @@ def test_register_adds_our_algorithms_and_samplers():
 @pytest.mark.parametrize("algo", sorted(ALGORITHMS))
 def test_hyperparameter_files_name_constructor_arguments(algo):
     entries = yaml.safe_load(hyperparams_file(algo).read_text())
-    assert {ENV, "Pendulum-v1"} <= set(entries)
+    paper_four = algo != "stream_ac"
+    assert set(SUITE) | ({ENV} if paper_four else set()) == set(entries)
     parameters = inspect.signature(ALGORITHMS[algo].__init__).parameters
     for env_id, entry in entries.items():
         unknown = set(entry) - ZOO_KEYS - set(parameters)
         assert not unknown, f"{algo}.yml, {env_id}: not constructor arguments of {ALGORITHMS[algo].__name__}: {unknown}"
         assert entry["n_timesteps"] > 0
-    # MountainCarContinuous-v0: the paper's Table III values, which are also the class defaults
-    for name, (mean, _) in TABLE_III[algo.upper()].items():
-        assert entries[ENV][name] == pytest.approx(mean, rel=1e-9)
-        assert ALGORITHMS[algo]._paper_defaults[name] == pytest.approx(mean, rel=1e-9)
-    # Pendulum-v1 only cuts an endless task short: its values bootstrap there
-    assert entries["Pendulum-v1"]["bootstrap_time_limits"] is True
+    # the suite: one setting for every task, the streaming recipe with the time feature, the suite's steps
+    for env_id in SUITE:
+        entry = dict(entries[env_id])
+        assert entry.pop("n_timesteps") == run_steps(env_id)
+        recipe = {"recipe": "streaming"} if paper_four else {}
+        assert entry == {"policy": "MlpPolicy", **recipe, "env_wrapper": ["sb3_contrib.common.wrappers.TimeFeatureWrapper"]}
+    if paper_four:
+        # MountainCarContinuous-v0: the paper's Table III values, which are also the class defaults
+        for name, (mean, _) in TABLE_III[algo.upper()].items():
+            assert entries[ENV][name] == pytest.approx(mean, rel=1e-9)
+            assert ALGORITHMS[algo]._paper_defaults[name] == pytest.approx(mean, rel=1e-9)
+        # the paper's settings on the suite, for the "before" rows: the class defaults, the suite's steps
+        paper = yaml.safe_load((hyperparams_file(algo).parent / "paper" / f"{algo}.yml").read_text())
+        assert paper == {env_id: {"n_timesteps": run_steps(env_id), "policy": "MlpPolicy"} for env_id in SUITE}
+
+
+def test_the_suite_of_tasks():
+    assert len(SUITE) == 9 and set(LONG_RUNS) == {"Hopper-v5", "Walker2d-v5"}
+    assert run_steps("Hopper-v5") == 3_000_000 and run_steps("Pendulum-v1") == 100_000
+    # an evaluation every 5% of the budget, also in the long runs (so the budget's own is there)
+    assert eval_freq("Hopper-v5") == 50_000 and eval_freq("LunarLanderContinuous-v3") == 25_000
+    for function in (run_steps, eval_freq):
+        with pytest.raises(ValueError, match="env must be a task of the suite"):
+            function("MountainCarContinuous-v0")
 
 
 def test_hyperparameters_file_rejects_unknown_algo():
@@ -77,6 +98,12 @@ def test_sampler_draws_the_paper_search_space():
         assert 0.0 <= params["td_lambda"] <= 1.0
         study.tell(trial, 0.0)
     assert set(sample_params("cacla", study.ask(), 1, 1, {})) == {"actor_learning_rate", "critic_learning_rate"}
+    # StreamAC: ObGD's step sizes (log-uniform in [0.01, 1]) and lambda
+    for _ in range(20):
+        params = sample_params("stream_ac", study.ask(), 1, 1, {})
+        assert set(params) == {"actor_learning_rate", "critic_learning_rate", "td_lambda"}
+        assert 0.01 <= params["actor_learning_rate"] <= 1.0 and 0.01 <= params["critic_learning_rate"] <= 1.0
+        assert 0.0 <= params["td_lambda"] <= 1.0
 
 
 def test_unknown_script_is_named(capsys):
@@ -227,6 +254,58 @@ def test_comparison_runs_reports_and_resumes(tmp_path, capsys):
     # other settings in the same folder are refused, by name
     with pytest.raises(SystemExit, match="steps=1500"):
         comparison.main([*args[:7], "--steps", "2000", "--eval-freq", "500"])
+
+
+@pytest.mark.slow
+def test_the_suite_runs_each_task_in_its_folder_and_reports(tmp_path, capsys, monkeypatch):
+    # the suite's settings, at a smoke budget: two tasks, our StreamAC and TOCLA with the paper's settings
+    def tiny(env):
+        return {"env": env, "steps": 600, "eval_freq": 300, "eval_episodes": 1}
+
+    monkeypatch.setattr(comparison, "_suite_settings", tiny)
+    output = tmp_path / "suite"
+    args = ["--suite", "--envs", "Pendulum-v1", "MountainCarContinuous-v0", "--algos", "stream_ac", "tocla_paper",
+            "--seeds", "1", "--workers", "2", "--output", str(output)]  # fmt: skip
+    with pytest.raises(SystemExit) as exit_info:
+        comparison.main(args)
+    assert (
+        exit_info.value.code == 2 and "argument --envs: invalid choice: 'MountainCarContinuous-v0'" in capsys.readouterr().err
+    )
+    args.remove("MountainCarContinuous-v0")
+    comparison.main(args)
+    folder = output / "Pendulum-v1"
+    assert json.loads((folder / "comparison.json").read_text()) == tiny("Pendulum-v1")
+    table = (folder / "comparison.md").read_text().splitlines()
+    assert [row.split(" | ")[0] for row in table[2:]] == ["| StreamAC", "| TOCLA (paper)"]
+    record = json.loads((folder / "runs" / "seed_0" / "paper" / "tocla" / "run.json").read_text())
+    assert record["steps_per_s"] == pytest.approx(600 / record["wall_time_s"]) and record["sb3_tocla"] == __version__
+    # the paper's file: the class defaults (no recipe), as the Zoo recorded the run's settings
+    config = (folder / "runs" / "seed_0" / "paper" / "tocla" / "Pendulum-v1_1" / "Pendulum-v1" / "config.yml").read_text()
+    assert "recipe" not in config and "TimeFeatureWrapper" not in config
+    config = (folder / "runs" / "seed_0" / "stream_ac" / "Pendulum-v1_1" / "Pendulum-v1" / "config.yml").read_text()
+    assert "TimeFeatureWrapper" in config
+    capsys.readouterr()
+    comparison.main(args)
+    assert "2 runs already finished" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--suite", "--steps", "100"], "argument --suite: not with --steps: the suite sets them for each task"),
+        (["--suite", "--env", "Pendulum-v1", "--budgets", "10"], "not with --env, --budgets"),
+        (["--envs", "Pendulum-v1"], "argument --envs: only with --suite"),
+        (["--suite", "--algos", "tocla", "ppo"], "argument --algos: no hyper-parameters for Ant-v5 of tocla, Ant-v5 of ppo"),
+    ],
+)
+def test_the_suite_refuses_what_it_sets_itself(tmp_path, capsys, monkeypatch, extra, message):
+    monkeypatch.setattr(comparison, "_has_hyperparams", lambda algo, env: env != "Ant-v5")
+    monkeypatch.setattr(comparison, "run_jobs", _no_work)
+    monkeypatch.setattr(comparison, "report", _no_work)
+    with pytest.raises(SystemExit) as exit_info:
+        comparison.main(["--output", str(tmp_path / "suite"), *extra])
+    assert exit_info.value.code == 2 and message in capsys.readouterr().err
+    assert not (tmp_path / "suite").exists()
 
 
 def test_comparison_records_a_failing_run(tmp_path):

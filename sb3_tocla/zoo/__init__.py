@@ -1,12 +1,13 @@
 """
-The RL Baselines3 Zoo for AC, CACLA, FAC and TOCLA.
+The RL Baselines3 Zoo for AC, CACLA, FAC, TOCLA and StreamAC.
 
 ``python -m sb3_tocla.zoo SCRIPT ARGS`` runs the Zoo's own scripts (``train``, ``enjoy``,
-``plot_train``, ``plot_from_file``, ``all_plots``) with our four algorithms registered as
-``--algo ac``, ``cacla``, ``fac`` and ``tocla``, next to the Zoo's own. For our algorithms ``train``
-reads the hyper-parameter files shipped in ``sb3_tocla/zoo/hyperparams/`` unless ``--conf-file``
-names another, and the Zoo's Optuna search (``-optimize``) samples their learning rates (and
-lambda) in the paper's ranges.
+``plot_train``, ``plot_from_file``, ``all_plots``) with our five algorithms registered as
+``--algo ac``, ``cacla``, ``fac``, ``tocla`` and ``stream_ac``, next to the Zoo's own. For our
+algorithms ``train`` reads the hyper-parameter files shipped in ``sb3_tocla/zoo/hyperparams/``
+unless ``--conf-file`` names another, and the Zoo's Optuna search (``-optimize``) samples the four
+paper algorithms' learning rates (and lambda) in the paper's ranges, and StreamAC's ObGD step sizes
+(log-uniform in [0.01, 1]) and lambda.
 
 Needs the ``zoo`` extra: ``pip install sb3-tocla[zoo]``.
 """
@@ -20,12 +21,21 @@ from pathlib import Path
 from typing import Any
 
 from sb3_tocla import registry
+from sb3_tocla.stream_ac import StreamAC
 from sb3_tocla.tuning.search_spaces import paper_genes
 
-__all__ = ["ALGORITHMS", "SCRIPTS", "hyperparams_file", "main", "register", "sample_params"]
+__all__ = ["ALGORITHMS", "SCRIPTS", "STREAM_AC_SPACE", "hyperparams_file", "main", "register", "sample_params"]
 
-#: our algorithms (:data:`sb3_tocla.registry.ALGORITHMS`), by the name the Zoo's ``--algo`` takes
-ALGORITHMS = {spec.zoo_name: spec.algorithm_class for spec in registry.ALGORITHMS.values()}
+#: our algorithms by the name the Zoo's ``--algo`` takes: the paper's four
+#: (:data:`sb3_tocla.registry.ALGORITHMS`), then StreamAC
+ALGORITHMS = {**{spec.zoo_name: spec.algorithm_class for spec in registry.ALGORITHMS.values()}, "stream_ac": StreamAC}
+
+#: StreamAC's search space for the Zoo's Optuna sampler: ObGD's step sizes and lambda
+STREAM_AC_SPACE = {
+    "actor_learning_rate": (0.01, 1.0, True),
+    "critic_learning_rate": (0.01, 1.0, True),
+    "td_lambda": (0.0, 1.0, False),
+}
 
 #: the Zoo's scripts that ``main`` runs
 SCRIPTS = ("train", "enjoy", "plot_train", "plot_from_file", "all_plots")
@@ -49,7 +59,8 @@ def sample_params(algo: str, trial: Any, n_actions: int, n_envs: int, additional
     """
     The Zoo's Optuna sampler for one of our algorithms: the actor and critic learning rates,
     log-uniform in the paper's [1e-6, 1e-1], and for FAC and TOCLA lambda, uniform in [0, 1]; the
-    same search space as GEGA's (:func:`sb3_tocla.tuning.search_spaces.paper_genes`).
+    same search space as GEGA's (:func:`sb3_tocla.tuning.search_spaces.paper_genes`). For StreamAC,
+    :data:`STREAM_AC_SPACE`: ObGD's step sizes log-uniform in [0.01, 1], lambda uniform in [0, 1].
 
     :param algo: the Zoo name of one of our algorithms (a key of :data:`ALGORITHMS`)
     :param trial: the Optuna trial
@@ -59,6 +70,10 @@ def sample_params(algo: str, trial: Any, n_actions: int, n_envs: int, additional
     :return: the sampled constructor arguments
     """
     params: dict[str, Any] = {}
+    if algo == "stream_ac":
+        for name, (low, high, log) in STREAM_AC_SPACE.items():
+            params[name] = trial.suggest_float(name, low, high, log=log)
+        return params
     for gene in paper_genes(algo.upper()):
         params[gene.name] = trial.suggest_float(gene.name, gene.low, gene.high, log=gene.mutation == "log")
     return params
@@ -72,7 +87,7 @@ def _identity(params: dict[str, Any]) -> dict[str, Any]:
 def register() -> None:
     """
     Add our algorithms (:data:`ALGORITHMS`) to the Zoo's algorithms (``rl_zoo3.ALGOS``) and its Optuna
-    samplers, so that the Zoo's scripts accept ``--algo ac|cacla|fac|tocla``. Calling it again changes nothing.
+    samplers, so that the Zoo's scripts accept ``--algo ac|cacla|fac|tocla|stream_ac``. Calling it again changes nothing.
     """
     try:
         import rl_zoo3.hyperparams_opt as zoo_opt

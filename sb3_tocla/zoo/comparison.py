@@ -1,7 +1,13 @@
 """
-AC, CACLA, FAC and TOCLA against SB3's SAC, TD3, PPO and A2C, each trained by the RL Baselines3
-Zoo with its hyper-parameter file (the Zoo's published ones for SB3's algorithms, ours for ours), at
-one budget of environment steps and over the same seeds.
+AC, CACLA, FAC, TOCLA and StreamAC against SB3's SAC, TD3, PPO and A2C, each trained by the RL
+Baselines3 Zoo with its hyper-parameter file (the Zoo's published ones for SB3's algorithms, ours for
+ours), at one budget of environment steps and over the same seeds; ``ac_paper``, ``cacla_paper``,
+``fac_paper`` and ``tocla_paper`` are the paper's four with the paper's settings
+(``sb3_tocla/zoo/hyperparams/paper/``).
+
+``--suite`` runs the continuous-control suite instead (:mod:`sb3_tocla.zoo.suite`, docs/benchmark.md):
+every task with its own budget and evaluation schedule, one comparison folder per task
+(``<output>/<env>/``), the runs of every task and seed in one queue, seed by seed.
 
 ``python -m sb3_tocla.zoo.comparison --output results/comparison`` runs every (algorithm, seed)
 pair as its own ``python -m sb3_tocla.zoo train`` process, ``--workers`` at a time, then writes the
@@ -18,7 +24,9 @@ Layout of the output folder::
     comparison.json                          the settings every run shares (checked on resume)
     runs/seed_<s>/<algo>/<env>_1/            the Zoo's log folder: monitor files, evaluations.npz,
                                              the model and the hyper-parameters it used
-    runs/seed_<s>/<algo>/run.json            written when the run finished: its wall time
+    runs/seed_<s>/paper/<algo>/...           the same, of an algorithm with the paper's settings (<algo>_paper)
+    runs/seed_<s>/<algo>/run.json            written when the run finished: the settings, the
+                                             command, the package's version, the wall time, steps/s
     runs/seed_<s>/<algo>.log                 the Zoo's output
     comparison.md, comparison.png, summary.json
 """
@@ -27,6 +35,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import shutil
 import subprocess
@@ -36,23 +45,44 @@ import warnings
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
+from sb3_tocla import registry
 from sb3_tocla.tuning.commands import ChildProcesses, directory, env_id, finite_float, interrupted, positive_int
+from sb3_tocla.version import __version__
 from sb3_tocla.zoo import ALGORITHMS, hyperparams_file
+from sb3_tocla.zoo import suite as suite_tasks
 from sb3_tocla.zoo.curves import WINDOW, merge_episodes, return_at, solve_step, training_curve
 
-__all__ = ["ALGOS", "build_parser", "load_run", "main", "report", "run_all"]
+__all__ = ["ALGOS", "PAPER_VARIANTS", "Job", "build_parser", "load_run", "main", "report", "run_all", "run_jobs"]
+
+#: the paper's four with the paper's settings, each trained by the Zoo as its algorithm with
+#: ``sb3_tocla/zoo/hyperparams/paper/<algo>.yml``
+PAPER_VARIANTS = tuple(f"{spec.zoo_name}_paper" for spec in registry.ALGORITHMS.values())
 
 #: every algorithm of the comparison by its Zoo name, ours (:data:`sb3_tocla.zoo.ALGORITHMS`) first
-ALGOS = (*ALGORITHMS, "sac", "td3", "ppo", "a2c")
+ALGOS = (*ALGORITHMS, *PAPER_VARIANTS, "sac", "td3", "ppo", "a2c")
 _SETTINGS = ("env", "steps", "eval_freq", "eval_episodes")
+_PAPER_HYPERPARAMS = Path(__file__).parent / "hyperparams" / "paper"
+
+
+def _zoo_algo(algo: str) -> str:
+    # the name the Zoo's --algo takes
+    return algo.removesuffix("_paper") if algo in PAPER_VARIANTS else algo
+
+
+def _label(algo: str) -> str:
+    # the name in tables and plots: our class names, SB3's algorithms in capitals
+    name = ALGORITHMS[_zoo_algo(algo)].__name__ if _zoo_algo(algo) in ALGORITHMS else algo.upper()
+    return f"{name} (paper)" if algo in PAPER_VARIANTS else name
 
 
 def _run_folder(output: Path, seed: int, algo: str) -> Path:
-    return output / "runs" / f"seed_{seed}" / algo
+    # where the Zoo's train (-f <its parent>) logs a run: <algo>/, or paper/<algo>/ for the paper's settings
+    seed_folder = output / "runs" / f"seed_{seed}"
+    return seed_folder / "paper" / _zoo_algo(algo) if algo in PAPER_VARIANTS else seed_folder / algo
 
 
 def _zoo_log(run_folder: Path, env: str) -> Path:
@@ -60,13 +90,15 @@ def _zoo_log(run_folder: Path, env: str) -> Path:
 
 
 def _command(settings: dict[str, Any], algo: str, seed: int, output: Path) -> list[str]:
+    conf = ["--conf-file", str(_hyperparams_path(algo))] if algo in PAPER_VARIANTS else []
     return [
         sys.executable,
         "-m",
         "sb3_tocla.zoo",
         "train",
         "--algo",
-        algo,
+        _zoo_algo(algo),
+        *conf,
         "--env",
         settings["env"],
         "--seed",
@@ -74,7 +106,7 @@ def _command(settings: dict[str, Any], algo: str, seed: int, output: Path) -> li
         "-n",
         str(settings["steps"]),
         "-f",
-        str(output / "runs" / f"seed_{seed}"),
+        str(_run_folder(output, seed, algo).parent),
         "--eval-freq",
         str(settings["eval_freq"]),
         "--eval-episodes",
@@ -115,7 +147,16 @@ def _run_one(
         tail = log.read_text().splitlines()[-40:]
         error.write_text(f"exit status {returncode}: {' '.join(command)}\n" + "\n".join(tail) + "\n")
         return False, wall_time
-    record = {"algo": algo, "seed": seed, **settings, "wall_time_s": wall_time, "command": command[1:]}
+    record = {
+        "algo": algo,
+        "seed": seed,
+        **settings,
+        "wall_time_s": wall_time,
+        "steps_per_s": settings["steps"] / wall_time,
+        "command": command[1:],
+        "sb3_tocla": __version__,
+        "python": sys.version.split()[0],
+    }
     _write_atomic(folder / "run.json", json.dumps(record, indent=2) + "\n")
     return True, wall_time
 
@@ -131,6 +172,15 @@ def _check_settings(output: Path, settings: dict[str, Any]) -> None:
     else:
         output.mkdir(parents=True, exist_ok=True)
         _write_atomic(path, json.dumps(settings, indent=2) + "\n")
+
+
+class Job(NamedTuple):
+    """One training run of a comparison: an algorithm, a seed, and the comparison's folder and settings."""
+
+    output: Path
+    settings: dict[str, Any]
+    algo: str
+    seed: int
 
 
 def run_all(
@@ -150,22 +200,41 @@ def run_all(
     :param verbose: 0 silent, 1 one line per finished run
     :return: the number of runs that failed
     """
-    _check_settings(output, settings)
-    todo = [(seed, algo) for seed in seeds for algo in algos if not (_run_folder(output, seed, algo) / "run.json").exists()]
-    if verbose and len(todo) < len(seeds) * len(algos):
-        print(f"{len(seeds) * len(algos) - len(todo)} runs already finished in {output}: skipped")
+    return run_jobs([Job(output, settings, algo, seed) for seed in seeds for algo in algos], workers, verbose)
+
+
+def run_jobs(jobs: Sequence[Job], workers: int = 1, verbose: int = 1) -> int:
+    """
+    Train every job not yet finished, in the order given, ``workers`` at a time: the runs of one
+    comparison or of several (the suite's tasks), each comparison's settings checked against its folder.
+
+    On Ctrl-C (KeyboardInterrupt) the runs' processes are killed at once, no run starts, nothing is
+    recorded of the runs cut short, and the KeyboardInterrupt is raised again.
+
+    :param jobs: the runs
+    :param workers: runs at a time, >= 1
+    :param verbose: 0 silent, 1 one line per finished run
+    :return: the number of runs that failed
+    """
+    for output, settings in {job.output: job.settings for job in jobs}.items():
+        _check_settings(output, settings)
+    todo = [job for job in jobs if not (_run_folder(job.output, job.seed, job.algo) / "run.json").exists()]
+    if verbose and len(todo) < len(jobs):
+        print(f"{len(jobs) - len(todo)} runs already finished: skipped")
     failed = 0
     children = ChildProcesses()
     with ThreadPoolExecutor(max_workers=workers) as pool:
         try:
-            futures = {pool.submit(_run_one, settings, algo, seed, output, children): (seed, algo) for seed, algo in todo}
+            futures = {pool.submit(_run_one, job.settings, job.algo, job.seed, job.output, children): job for job in todo}
             for done, future in enumerate(as_completed(futures), start=1):
-                seed, algo = futures[future]
+                job = futures[future]
                 ok, wall_time = future.result()
                 failed += not ok
                 if verbose:
-                    status = "done" if ok else f"FAILED (see {_run_folder(output, seed, algo).parent / (algo + '.error.txt')})"
-                    print(f"[{done}/{len(todo)}] {algo} seed {seed}: {status} in {wall_time:.0f} s", flush=True)
+                    where = _run_folder(job.output, job.seed, job.algo)
+                    status = "done" if ok else f"FAILED (see {where.parent / (job.algo + '.error.txt')})"
+                    run = f"{job.settings['env']} {job.algo} seed {job.seed}"
+                    print(f"[{done}/{len(todo)}] {run}: {status} in {wall_time:.0f} s", flush=True)
         except BaseException:
             # Ctrl-C (which reaches this thread alone) or an error: no run starts, those running are killed
             pool.shutdown(wait=False, cancel_futures=True)
@@ -233,7 +302,7 @@ def report(output: Path, budgets: Sequence[int] | None = None, solved_return: fl
     :param output: the comparison's folder
     :param budgets: the step budgets of the table's columns (default: 20,000 and the runs' steps)
     :param solved_return: the return that counts as solved (default: the environment's
-        ``reward_threshold``)
+        ``reward_threshold``; NaN: none, the table's solved columns are left empty)
     :return: the summary written to ``summary.json``
     """
     import gymnasium as gym
@@ -255,7 +324,7 @@ def report(output: Path, budgets: Sequence[int] | None = None, solved_return: fl
         runs = [run for seed in seeds if (run := load_run(output, seed, algo, env)) is not None]
         if not runs:
             continue
-        solve = [solve_step(run["curve"], solved_return) for run in runs]
+        solve = [None if math.isnan(solved_return) else solve_step(run["curve"], solved_return) for run in runs]
         solved = [s for s in solve if s is not None]
         wall = np.array([run["wall_time_s"] for run in runs])
         entry = {
@@ -268,12 +337,12 @@ def report(output: Path, budgets: Sequence[int] | None = None, solved_return: fl
         }
         summary["algorithms"][algo] = entry
         curves[algo] = np.array([training_curve(run["curve"], grid) for run in runs])
-        cells = [algo.upper(), str(len(runs))]
+        cells = [_label(algo), str(len(runs))]
         for b in budgets:
             cells += [_mean_std(entry["training_return"][b]), _mean_std(entry["eval_return"][b])]
         cells += [
             f"{np.median(entry['episodes'][budgets[-1]]):.0f}",
-            f"{len(solved)} / {len(runs)}",
+            "-" if math.isnan(solved_return) else f"{len(solved)} / {len(runs)}",
             f"{np.median(solved):,.0f}" if solved else "-",
             f"{np.median(wall):,.0f}",
         ]
@@ -316,10 +385,11 @@ def _plot(path: Path, grid: np.ndarray, curves: dict[str, np.ndarray], env: str,
             warnings.simplefilter("ignore", RuntimeWarning)
             mean = np.nanmean(runs, axis=0)
             low, high = np.nanpercentile(runs, 25, axis=0), np.nanpercentile(runs, 75, axis=0)
-        style = "-" if algo in ALGORITHMS else "--"
-        (line,) = axis.plot(grid, mean, style, label=f"{algo.upper()} ({len(runs)} seed{'s' if len(runs) != 1 else ''})")
+        style = "-" if algo in ALGORITHMS else ":" if algo in PAPER_VARIANTS else "--"
+        (line,) = axis.plot(grid, mean, style, label=f"{_label(algo)} ({len(runs)} seed{'s' if len(runs) != 1 else ''})")
         axis.fill_between(grid, low, high, color=line.get_color(), alpha=0.15)
-    axis.axhline(solved_return, color="grey", linewidth=0.8, linestyle=":")
+    if not math.isnan(solved_return):
+        axis.axhline(solved_return, color="grey", linewidth=0.8, linestyle=":")
     axis.set_xlabel("environment steps")
     axis.set_ylabel(f"training return (mean of the last {WINDOW} episodes)")
     axis.set_title(f"{env}: mean over seeds, interquartile range shaded")
@@ -330,9 +400,11 @@ def _plot(path: Path, grid: np.ndarray, curves: dict[str, np.ndarray], env: str,
 
 
 def _hyperparams_path(algo: str) -> Path:
-    # the hyper-parameter file the Zoo's train reads for an algorithm: ours, or the Zoo's own
+    # the hyper-parameter file the Zoo's train reads for an algorithm: ours, the paper's settings, or the Zoo's own
     if algo in ALGORITHMS:
         return hyperparams_file(algo)
+    if algo in PAPER_VARIANTS:
+        return _PAPER_HYPERPARAMS / f"{_zoo_algo(algo)}.yml"
     import rl_zoo3
 
     return Path(rl_zoo3.__file__).parent / "hyperparams" / f"{algo}.yml"
@@ -359,10 +431,19 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--output", type=directory, required=True, help="the comparison's folder (resumed if it exists)")
     parser.add_argument("--algos", nargs="+", choices=ALGOS, default=list(ALGOS), help="the algorithms (Zoo names)")
     parser.add_argument("--seeds", type=positive_int, default=10, help="seeds 0 .. N-1")
-    parser.add_argument("--env", type=env_id, default="MountainCarContinuous-v0", help="gymnasium environment id")
-    parser.add_argument("--steps", type=positive_int, default=50_000, help="environment steps of every run")
-    parser.add_argument("--eval-freq", type=positive_int, default=10_000, help="steps between evaluations, <= --steps")
-    parser.add_argument("--eval-episodes", type=positive_int, default=5, help="episodes of each evaluation")
+    parser.add_argument("--env", type=env_id, help="gymnasium environment id (default: MountainCarContinuous-v0)")
+    parser.add_argument("--steps", type=positive_int, help="environment steps of every run (default: 50000)")
+    parser.add_argument("--eval-freq", type=positive_int, help="steps between evaluations, <= --steps (default: 10000)")
+    parser.add_argument("--eval-episodes", type=positive_int, help="episodes of each evaluation (default: 5)")
+    parser.add_argument(
+        "--suite",
+        action="store_true",
+        help="the continuous-control suite (docs/benchmark.md): every task with its own budget and evaluations, "
+        "one folder per task in --output; not with --env, --steps, --eval-freq, --eval-episodes, --budgets, --solved-return",
+    )
+    parser.add_argument(
+        "--envs", nargs="+", choices=list(suite_tasks.SUITE), metavar="ENV", help="with --suite: these of its tasks only"
+    )
     parser.add_argument("--workers", type=positive_int, default=1, help="runs at a time (one process each)")
     parser.add_argument(
         "--budgets", type=positive_int, nargs="+", help="the table's step budgets, <= --steps (default: 20000 and --steps)"
@@ -391,12 +472,23 @@ def main(argv: Sequence[str] | None = None) -> None:
         ) from None
 
 
+_DEFAULTS = {"env": "MountainCarContinuous-v0", "steps": 50_000, "eval_freq": 10_000, "eval_episodes": 5}
+
+
 def _compare(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     import gymnasium as gym
 
     twice = sorted({a for a in args.algos if args.algos.count(a) > 1})
     if twice:
         parser.error(f"argument --algos: each algorithm once, got {', '.join(twice)} more than once")
+    if args.suite:
+        _compare_suite(parser, args)
+        return
+    if args.envs:
+        parser.error("argument --envs: only with --suite (give one task with --env)")
+    for name, value in _DEFAULTS.items():
+        if getattr(args, name) is None:
+            setattr(args, name, value)
     settings = {"env": args.env, "steps": args.steps, "eval_freq": args.eval_freq, "eval_episodes": args.eval_episodes}
     if args.report_only:
         if not (args.output / "comparison.json").exists():
@@ -422,6 +514,55 @@ def _compare(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     print(f"wrote {args.output / 'comparison.md'}, comparison.png and summary.json")
     if failed:
         raise SystemExit(f"{failed} runs failed: see the <algo>.error.txt files in {args.output / 'runs'}")
+
+
+def _suite_settings(env: str) -> dict[str, Any]:
+    # the comparison settings of a task of the suite
+    return {
+        "env": env,
+        "steps": suite_tasks.run_steps(env),
+        "eval_freq": suite_tasks.eval_freq(env),
+        "eval_episodes": suite_tasks.EVAL_EPISODES,
+    }
+
+
+def _solved_return(env: str) -> float:
+    # the suite's solved return, else the env's threshold, else none (NaN)
+    import gymnasium as gym
+
+    threshold = suite_tasks.SOLVED.get(env, gym.spec(env).reward_threshold)
+    return math.nan if threshold is None else float(threshold)
+
+
+def _compare_suite(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    # every task of the suite (or of --envs), the runs of all of them in one queue, seed by seed
+    given = [f"--{name.replace('_', '-')}" for name in (*_DEFAULTS, "budgets", "solved_return") if getattr(args, name)]
+    if given:
+        parser.error(f"argument --suite: not with {', '.join(given)}: the suite sets them for each task")
+    envs = args.envs or list(suite_tasks.SUITE)
+    if not args.report_only:
+        missing = [f"{env} of {a}" for env in envs for a in args.algos if not _has_hyperparams(a, env)]
+        if missing:
+            parser.error(f"argument --algos: no hyper-parameters for {', '.join(missing)}")
+        jobs = [
+            Job(args.output / env, _suite_settings(env), algo, seed)
+            for seed in range(args.seeds)
+            for env in envs
+            for algo in args.algos
+        ]
+        failed = run_jobs(jobs, workers=args.workers)
+    else:
+        failed = 0
+    for env in envs:
+        folder = args.output / env
+        if not any(folder.glob("runs/seed_*/*/run.json")):
+            continue
+        budget = suite_tasks.SUITE[env]
+        budgets = sorted({budget // 10, budget // 2, budget, suite_tasks.run_steps(env)})
+        report(folder, budgets, _solved_return(env))
+        print(f"wrote {folder / 'comparison.md'}, comparison.png and summary.json")
+    if failed:
+        raise SystemExit(f"{failed} runs failed: see the <algo>.error.txt files in {args.output}/<env>/runs")
 
 
 if __name__ == "__main__":

@@ -12,12 +12,62 @@ MountainCarContinuous-v0:
   critic_learning_rate: !!float 0.0007373596187
   bootstrap_time_limits: False
 
-# Pendulum-v1: the best genome of one GEGA study (docs/zoo.md#pendulum-tuning): population 8, 20
-# generations, 2 learning runs of 50 episodes (10,000 steps) per genome; its mean return per episode was
-# -1178, so nothing learned at that budget. The 200-step limit only cuts the task short: bootstrap.
+# The continuous-control suite (docs/benchmark.md): one setting for every task, the streaming recipe
+# (recipe: 'streaming', docs/streaming.md)
+# with sb3-contrib's time feature on the observation; a time-limit truncation is terminal (the
+# default), which the time feature makes a state of the task. n_timesteps is the suite's budget, or
+# 3 million steps on Hopper-v5 and Walker2d-v5, where the benchmark follows the curves further.
 Pendulum-v1:
-  n_timesteps: !!float 2e4
+  n_timesteps: !!float 1e5
   policy: 'MlpPolicy'
-  actor_learning_rate: !!float 0.012002391
-  critic_learning_rate: !!float 1.032030425e-06
-  bootstrap_time_limits: True
+  recipe: 'streaming'
+  env_wrapper:
+    - sb3_contrib.common.wrappers.TimeFeatureWrapper
+InvertedPendulum-v5:
+  n_timesteps: !!float 1e5
+  policy: 'MlpPolicy'
+  recipe: 'streaming'
+  env_wrapper:
+    - sb3_contrib.common.wrappers.TimeFeatureWrapper
+InvertedDoublePendulum-v5:
+  n_timesteps: !!float 3e5
+  policy: 'MlpPolicy'
+  recipe: 'streaming'
+  env_wrapper:
+    - sb3_contrib.common.wrappers.TimeFeatureWrapper
+LunarLanderContinuous-v3:
+  n_timesteps: !!float 5e5
+  policy: 'MlpPolicy'
+  recipe: 'streaming'
+  env_wrapper:
+    - sb3_contrib.common.wrappers.TimeFeatureWrapper
+BipedalWalker-v3:
+  n_timesteps: !!float 1e6
+  policy: 'MlpPolicy'
+  recipe: 'streaming'
+  env_wrapper:
+    - sb3_contrib.common.wrappers.TimeFeatureWrapper
+Hopper-v5:
+  n_timesteps: !!float 3e6
+  policy: 'MlpPolicy'
+  recipe: 'streaming'
+  env_wrapper:
+    - sb3_contrib.common.wrappers.TimeFeatureWrapper
+Walker2d-v5:
+  n_timesteps: !!float 3e6
+  policy: 'MlpPolicy'
+  recipe: 'streaming'
+  env_wrapper:
+    - sb3_contrib.common.wrappers.TimeFeatureWrapper
+HalfCheetah-v5:
+  n_timesteps: !!float 1e6
+  policy: 'MlpPolicy'
+  recipe: 'streaming'
+  env_wrapper:
+    - sb3_contrib.common.wrappers.TimeFeatureWrapper
+Ant-v5:
+  n_timesteps: !!float 1e6
+  policy: 'MlpPolicy'
+  recipe: 'streaming'
+  env_wrapper:
+    - sb3_contrib.common.wrappers.TimeFeatureWrapper
