@@ -289,6 +289,23 @@ def test_the_suite_runs_each_task_in_its_folder_and_reports(tmp_path, capsys, mo
     assert "2 runs already finished" in capsys.readouterr().out
 
 
+@pytest.mark.slow
+def test_the_suite_runs_on_a_dask_cluster(tmp_path):
+    import distributed
+
+    output = tmp_path / "suite"
+    settings = {"env": "Pendulum-v1", "steps": 400, "eval_freq": 200, "eval_episodes": 1}
+    jobs = [comparison.Job(output / "Pendulum-v1", settings, algo, 0) for algo in ("stream_ac", "tocla")]
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None)
+    with cluster, distributed.Client(cluster) as client:
+        assert comparison.run_jobs(jobs, executor=client.get_executor(), verbose=0) == 0
+    for algo in ("stream_ac", "tocla"):
+        record = json.loads((output / "Pendulum-v1" / "runs" / "seed_0" / algo / "run.json").read_text())
+        assert record["steps"] == 400 and record["env"] == "Pendulum-v1"
+        run = comparison.load_run(output / "Pendulum-v1", 0, algo, "Pendulum-v1")
+        assert run["eval_steps"].tolist() == [200, 400] and run["curve"].steps[-1] == 400
+
+
 @pytest.mark.parametrize(
     "extra, message",
     [

@@ -28,7 +28,15 @@ from sb3_tocla.experiments.layout import ExperimentMismatchError, check_experime
 from sb3_tocla.experiments.presets import PRESETS, VARIANTS, Preset, get_preset, variant_kwargs
 from sb3_tocla.experiments.summary import AVERAGES
 from sb3_tocla.registry import ALGORITHMS
-from sb3_tocla.tuning.commands import directory, finite_float, interrupted, json_object, non_negative_int, positive_int
+from sb3_tocla.tuning.commands import (
+    dask_executor,
+    directory,
+    finite_float,
+    interrupted,
+    json_object,
+    non_negative_int,
+    positive_int,
+)
 
 __all__ = ["build_parser", "main"]
 
@@ -118,17 +126,7 @@ def _identity(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _executor(args: argparse.Namespace, parser: argparse.ArgumentParser) -> tuple[Executor | None, Any]:
-    if args.dask_scheduler is None:
-        return None, None
-    try:
-        from distributed import Client
-    except ImportError:
-        parser.error("--dask-scheduler needs Dask's distributed package: pip install 'sb3-tocla[dask]'")
-    try:
-        client = Client(args.dask_scheduler)
-    except (OSError, ValueError, TypeError) as error:  # no scheduler there, or no address
-        parser.error(f"argument --dask-scheduler: cannot connect to {args.dask_scheduler!r}: {error}")
-    return client.get_executor(), client
+    return dask_executor(args.dask_scheduler, parser)
 
 
 def _model_kwargs(args: argparse.Namespace) -> dict[str, dict[str, Any]]:

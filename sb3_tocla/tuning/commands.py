@@ -32,6 +32,7 @@ __all__ = [
     "EXIT_INTERRUPTED",
     "ChildProcesses",
     "StoppableExecutor",
+    "dask_executor",
     "directory",
     "env_id",
     "finite_float",
@@ -130,6 +131,28 @@ def interrupted(prog: str, how_to_go_on: str) -> int:
     """
     print(f"{prog}: interrupted: {how_to_go_on}", file=sys.stderr)
     return EXIT_INTERRUPTED
+
+
+def dask_executor(address: str | None, parser: argparse.ArgumentParser) -> tuple[Executor | None, Any]:
+    """
+    The executor of the Dask cluster at ``address`` (a command's ``--dask-scheduler``), with its client.
+
+    :param address: the scheduler's address; None: no cluster
+    :param parser: the command's parser, whose error() names the option when distributed is missing
+        or the scheduler cannot be reached
+    :return: ``(client.get_executor(), client)``, or ``(None, None)`` without an address
+    """
+    if address is None:
+        return None, None
+    try:
+        from distributed import Client
+    except ImportError:
+        parser.error("--dask-scheduler needs Dask's distributed package: pip install 'sb3-tocla[dask]'")
+    try:
+        client = Client(address)
+    except (OSError, ValueError, TypeError) as error:  # no scheduler there, or no address
+        parser.error(f"argument --dask-scheduler: cannot connect to {address!r}: {error}")
+    return client.get_executor(), client
 
 
 def ignore_sigint() -> None:

@@ -43,14 +43,22 @@ import sys
 import time
 import warnings
 from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor, as_completed
+from concurrent.futures import Executor, Future, ThreadPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
 
 from sb3_tocla import registry
-from sb3_tocla.tuning.commands import ChildProcesses, directory, env_id, finite_float, interrupted, positive_int
+from sb3_tocla.tuning.commands import (
+    ChildProcesses,
+    dask_executor,
+    directory,
+    env_id,
+    finite_float,
+    interrupted,
+    positive_int,
+)
 from sb3_tocla.version import __version__
 from sb3_tocla.zoo import ALGORITHMS, hyperparams_file
 from sb3_tocla.zoo import suite as suite_tasks
@@ -184,7 +192,13 @@ class Job(NamedTuple):
 
 
 def run_all(
-    output: Path, algos: Sequence[str], seeds: Sequence[int], settings: dict[str, Any], workers: int = 1, verbose: int = 1
+    output: Path,
+    algos: Sequence[str],
+    seeds: Sequence[int],
+    settings: dict[str, Any],
+    workers: int = 1,
+    verbose: int = 1,
+    executor: Executor | None = None,
 ) -> int:
     """
     Train every (algorithm, seed) pair not yet finished, seed by seed, ``workers`` at a time.
@@ -198,12 +212,18 @@ def run_all(
     :param settings: ``env``, ``steps``, ``eval_freq`` and ``eval_episodes``, shared by every run
     :param workers: runs at a time, >= 1
     :param verbose: 0 silent, 1 one line per finished run
+    :param executor: run on it instead (a Dask cluster's, as :func:`run_jobs`)
     :return: the number of runs that failed
     """
-    return run_jobs([Job(output, settings, algo, seed) for seed in seeds for algo in algos], workers, verbose)
+    return run_jobs([Job(output, settings, algo, seed) for seed in seeds for algo in algos], workers, verbose, executor)
 
 
-def run_jobs(jobs: Sequence[Job], workers: int = 1, verbose: int = 1) -> int:
+def _run_detached(settings: dict[str, Any], algo: str, seed: int, output: Path) -> tuple[bool | None, float]:
+    # a run on a Dask worker: its Zoo process is the worker's child, out of reach of the command's Ctrl-C
+    return _run_one(settings, algo, seed, output, ChildProcesses())
+
+
+def run_jobs(jobs: Sequence[Job], workers: int = 1, verbose: int = 1, executor: Executor | None = None) -> int:
     """
     Train every job not yet finished, in the order given, ``workers`` at a time: the runs of one
     comparison or of several (the suite's tasks), each comparison's settings checked against its folder.
@@ -211,9 +231,15 @@ def run_jobs(jobs: Sequence[Job], workers: int = 1, verbose: int = 1) -> int:
     On Ctrl-C (KeyboardInterrupt) the runs' processes are killed at once, no run starts, nothing is
     recorded of the runs cut short, and the KeyboardInterrupt is raised again.
 
+    With an ``executor`` (a Dask cluster's ``Client.get_executor()``) each run is a task of its own,
+    whose Zoo process the worker starts, as many at a time as the cluster runs; the output folder
+    must then be on a file system the workers share. Ctrl-C cancels the runs not started; those
+    running go on to their end on the cluster and are recorded if they finish.
+
     :param jobs: the runs
-    :param workers: runs at a time, >= 1
+    :param workers: runs at a time, >= 1 (without an executor)
     :param verbose: 0 silent, 1 one line per finished run
+    :param executor: where the runs go (None: ``workers`` processes on this machine)
     :return: the number of runs that failed
     """
     for output, settings in {job.output: job.settings for job in jobs}.items():
@@ -223,9 +249,13 @@ def run_jobs(jobs: Sequence[Job], workers: int = 1, verbose: int = 1) -> int:
         print(f"{len(jobs) - len(todo)} runs already finished: skipped")
     failed = 0
     children = ChildProcesses()
+    futures: dict[Future, Job] = {}
     with ThreadPoolExecutor(max_workers=workers) as pool:
         try:
-            futures = {pool.submit(_run_one, job.settings, job.algo, job.seed, job.output, children): job for job in todo}
+            if executor is None:
+                futures = {pool.submit(_run_one, *_arguments(job), children): job for job in todo}
+            else:
+                futures = {executor.submit(_run_detached, *_arguments(job)): job for job in todo}
             for done, future in enumerate(as_completed(futures), start=1):
                 job = futures[future]
                 ok, wall_time = future.result()
@@ -236,11 +266,18 @@ def run_jobs(jobs: Sequence[Job], workers: int = 1, verbose: int = 1) -> int:
                     run = f"{job.settings['env']} {job.algo} seed {job.seed}"
                     print(f"[{done}/{len(todo)}] {run}: {status} in {wall_time:.0f} s", flush=True)
         except BaseException:
-            # Ctrl-C (which reaches this thread alone) or an error: no run starts, those running are killed
+            # Ctrl-C (which reaches this thread alone) or an error: no run starts, those running here are killed
             pool.shutdown(wait=False, cancel_futures=True)
             children.stop()
+            if executor is not None:
+                for future in futures:
+                    future.cancel()
             raise
     return failed
+
+
+def _arguments(job: Job) -> tuple[dict[str, Any], str, int, Path]:
+    return job.settings, job.algo, job.seed, job.output
 
 
 def _read_monitor(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -446,6 +483,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--workers", type=positive_int, default=1, help="runs at a time (one process each)")
     parser.add_argument(
+        "--dask-scheduler",
+        metavar="ADDRESS",
+        help="run on this Dask cluster instead of --workers (--output on a file system its workers share)",
+    )
+    parser.add_argument(
         "--budgets", type=positive_int, nargs="+", help="the table's step budgets, <= --steps (default: 20000 and --steps)"
     )
     parser.add_argument(
@@ -509,7 +551,12 @@ def _compare(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
                 f"argument --env: no hyper-parameters for {args.env} of {', '.join(missing)} "
                 f"(in {', '.join(str(_hyperparams_path(a)) for a in missing)})"
             )
-        failed = run_all(args.output, args.algos, range(args.seeds), settings, workers=args.workers)
+        executor, client = dask_executor(args.dask_scheduler, parser)
+        try:
+            failed = run_all(args.output, args.algos, range(args.seeds), settings, workers=args.workers, executor=executor)
+        finally:
+            if client is not None:
+                client.close()
     report(args.output, args.budgets, args.solved_return)
     print(f"wrote {args.output / 'comparison.md'}, comparison.png and summary.json")
     if failed:
@@ -550,7 +597,12 @@ def _compare_suite(parser: argparse.ArgumentParser, args: argparse.Namespace) ->
             for env in envs
             for algo in args.algos
         ]
-        failed = run_jobs(jobs, workers=args.workers)
+        executor, client = dask_executor(args.dask_scheduler, parser)
+        try:
+            failed = run_jobs(jobs, workers=args.workers, executor=executor)
+        finally:
+            if client is not None:
+                client.close()
     else:
         failed = 0
     for env in envs:
