@@ -613,6 +613,11 @@ def _compare_suite(parser: argparse.ArgumentParser, args: argparse.Namespace) ->
         budgets = sorted({budget // 10, budget // 2, budget, suite_tasks.run_steps(env)})
         report(folder, budgets, _solved_return(env))
         print(f"wrote {folder / 'comparison.md'}, comparison.png and summary.json")
+    if any(args.output.glob("*/runs/seed_*/**/run.json")):
+        from sb3_tocla.zoo.suite_report import suite_report
+
+        suite_report(args.output)
+        print(f"wrote {args.output / 'benchmark.md'}, curves.png, wall_clock.png, aggregates.png and summary.json")
     if failed:
         raise SystemExit(f"{failed} runs failed: see the <algo>.error.txt files in {args.output}/<env>/runs")
 

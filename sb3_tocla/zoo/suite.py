@@ -10,7 +10,19 @@ from __future__ import annotations
 
 from types import MappingProxyType
 
-__all__ = ["EVAL_EPISODES", "EVAL_FRACTION", "LONG_RUNS", "SOLVED", "SUITE", "eval_freq", "run_steps"]
+__all__ = [
+    "EVAL_EPISODES",
+    "EVAL_FRACTION",
+    "LONG_RUNS",
+    "PUBLISHED",
+    "RANDOM_SCORES",
+    "REFERENCE_SCORES",
+    "SOLVED",
+    "STREAM_AC_REFERENCE",
+    "SUITE",
+    "eval_freq",
+    "run_steps",
+]
 
 #: each task's budget of environment steps, at which the benchmark's tables report
 SUITE = MappingProxyType(
@@ -45,6 +57,84 @@ SOLVED = MappingProxyType(
         "BipedalWalker-v3": 250.0,
     }
 )
+
+
+#: the published figures the benchmark is read against: the RL Baselines3 Zoo's ``benchmark.md``
+#: (one run each, deterministic evaluation), per task of the suite and algorithm: (mean return, the
+#: task version it was measured on, its training steps). No entries for InvertedPendulum and
+#: InvertedDoublePendulum there; A2C has none for Walker2d and Ant.
+PUBLISHED: MappingProxyType = MappingProxyType(
+    {
+        "Pendulum-v1": {
+            "sac": (-157.0, "Pendulum-v1", 20_000),
+            "td3": (-151.9, "Pendulum-v1", 20_000),
+            "ppo": (-172.2, "Pendulum-v1", 100_000),
+            "a2c": (-163.0, "Pendulum-v1", 1_000_000),
+        },
+        "LunarLanderContinuous-v3": {
+            "sac": (260.4, "LunarLanderContinuous-v2", 500_000),
+            "td3": (207.5, "LunarLanderContinuous-v2", 300_000),
+            "tqc": (278.0, "LunarLanderContinuous-v2", 500_000),
+            "ppo": (270.9, "LunarLanderContinuous-v2", 1_000_000),
+            "a2c": (84.2, "LunarLanderContinuous-v2", 5_000_000),
+        },
+        "BipedalWalker-v3": {
+            "sac": (297.7, "BipedalWalker-v3", 500_000),
+            "td3": (306.0, "BipedalWalker-v3", 1_000_000),
+            "tqc": (329.8, "BipedalWalker-v3", 500_000),
+            "ppo": (213.3, "BipedalWalker-v3", 5_000_000),
+            "a2c": (299.8, "BipedalWalker-v3", 5_000_000),
+        },
+        "Hopper-v5": {
+            "sac": (2325.5, "Hopper-v3", 1_000_000),
+            "td3": (3606.4, "Hopper-v3", 1_000_000),
+            "tqc": (3754.2, "Hopper-v3", 1_000_000),
+            "ppo": (2410.4, "Hopper-v3", 1_000_000),
+            "a2c": (733.5, "Hopper-v3", 1_000_000),
+        },
+        "Walker2d-v5": {
+            "sac": (3863.2, "Walker2d-v3", 1_000_000),
+            "td3": (4717.8, "Walker2d-v3", 1_000_000),
+            "tqc": (4380.7, "Walker2d-v3", 1_000_000),
+            "ppo": (3478.8, "Walker2d-v3", 1_000_000),
+        },
+        "HalfCheetah-v5": {
+            "sac": (9535.5, "HalfCheetah-v3", 1_000_000),
+            "td3": (9655.7, "HalfCheetah-v3", 1_000_000),
+            "tqc": (12089.9, "HalfCheetah-v3", 1_000_000),
+            "ppo": (5819.1, "HalfCheetah-v3", 1_000_000),
+            "a2c": (3041.2, "HalfCheetah-v3", 1_000_000),
+        },
+        "Ant-v5": {
+            "sac": (4615.8, "Ant-v3", 1_000_000),
+            "td3": (5813.3, "Ant-v3", 1_000_000),
+            "tqc": (3339.4, "Ant-v3", 1_000_000),
+            "ppo": (1327.2, "Ant-v3", 1_000_000),
+        },
+    }
+)
+
+#: stream AC(lambda)'s reference figures (the figure in its reference code's README; steps and runs not stated)
+STREAM_AC_REFERENCE = MappingProxyType({"Hopper-v5": (2173.0, "Hopper-v4"), "Walker2d-v5": (4335.0, "Walker2d-v4")})
+
+#: the mean return of uniformly random actions over 100 episodes (``benchmarks/random_scores.py``):
+#: a normalised score of 0
+RANDOM_SCORES = MappingProxyType(
+    {
+        "Pendulum-v1": -1245.7,
+        "InvertedPendulum-v5": 5.0,
+        "InvertedDoublePendulum-v5": 47.6,
+        "LunarLanderContinuous-v3": -202.2,
+        "BipedalWalker-v3": -101.7,
+        "Hopper-v5": 18.8,
+        "Walker2d-v5": 1.6,
+        "HalfCheetah-v5": -288.2,
+        "Ant-v5": -50.3,
+    }
+)
+
+#: a normalised score of 1: the solved return where the suite has one, else SAC's published Zoo figure
+REFERENCE_SCORES = MappingProxyType({env: SOLVED[env] if env in SOLVED else PUBLISHED[env]["sac"][0] for env in SUITE})
 
 
 def run_steps(env: str) -> int:

@@ -1,0 +1,331 @@
+"""
+The report of the continuous-control suite (docs/benchmark.md), from the finished runs of
+``python -m sb3_tocla.zoo.comparison --suite``: a table per task next to the published figures,
+learning curves against steps and against wall-clock seconds, and the aggregates across tasks the
+field reports (normalised scores, interquartile mean with stratified-bootstrap intervals, performance
+profiles), computed by the ``rliable`` library.
+
+Written into the suite's folder: ``benchmark.md`` (the tables), ``curves.png``, ``wall_clock.png``,
+``aggregates.png`` and ``summary.json``. The arithmetic of a row (the evaluations at a budget, the
+normalised score, a t interval) is in small functions with no plotting in them.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sb3_tocla.zoo import comparison
+from sb3_tocla.zoo import suite as suite_tasks
+
+__all__ = ["eval_at", "normalised", "suite_report", "t_interval", "wall_time_at"]
+
+#: the confidence of the curves' intervals and of the aggregates' bootstrap intervals
+CONFIDENCE = 0.95
+
+
+def eval_at(eval_steps: np.ndarray, eval_returns: np.ndarray, budget: int) -> float:
+    """
+    The evaluation return at a budget: that of the last evaluation at or before it (NaN if none).
+
+    :param eval_steps: the steps of the evaluations, increasing
+    :param eval_returns: the mean return of each evaluation
+    :param budget: the steps
+    """
+    within = np.flatnonzero(np.asarray(eval_steps) <= budget)
+    return float(np.asarray(eval_returns)[within[-1]]) if within.size else math.nan
+
+
+def normalised(score: float, env: str) -> float:
+    """
+    A task's score on a common scale: 0 for uniformly random actions, 1 for the task's reference
+    (:data:`~sb3_tocla.zoo.suite.REFERENCE_SCORES`: the solved return, or SAC's published figure).
+
+    :param score: a return on ``env``
+    :param env: a task of the suite
+    """
+    low, high = suite_tasks.RANDOM_SCORES[env], suite_tasks.REFERENCE_SCORES[env]
+    return (score - low) / (high - low)
+
+
+def t_interval(values: np.ndarray, confidence: float = CONFIDENCE) -> tuple[np.ndarray, np.ndarray]:
+    """
+    The mean over the first axis (the seeds) and the half-width of Student's t interval around it
+    (0 with one seed: no interval).
+
+    :param values: shape (seeds, ...)
+    :param confidence: the interval's confidence
+    :return: (mean, half-width), each of shape ``values.shape[1:]``
+    """
+    from scipy import stats
+
+    values = np.asarray(values, dtype=float)
+    mean = values.mean(axis=0)
+    n = values.shape[0]
+    if n < 2:
+        return mean, np.zeros_like(mean)
+    quantile = stats.t.ppf(0.5 + confidence / 2, n - 1)
+    return mean, quantile * values.std(axis=0, ddof=1) / math.sqrt(n)
+
+
+def wall_time_at(steps: np.ndarray, monitor_steps: np.ndarray, monitor_times: np.ndarray) -> np.ndarray:
+    """
+    The wall-clock seconds of a run at given steps, interpolated between its episodes' ends (the
+    Monitor file's ``t``, seconds since the env was made, at each episode's cumulative step count).
+
+    :param steps: the steps (the evaluations')
+    :param monitor_steps: the cumulative steps at each episode's end
+    :param monitor_times: the seconds at each episode's end
+    """
+    return np.interp(steps, np.concatenate([[0], monitor_steps]), np.concatenate([[0.0], monitor_times]))
+
+
+def _runs(folder: Path, env: str, algo: str) -> list[dict[str, Any]]:
+    # the finished runs of one algorithm on one task, seed by seed, with each evaluation's wall time
+    runs = []
+    for seed_folder in sorted(folder.glob("runs/seed_*"), key=lambda p: int(p.name.split("_")[1])):
+        seed = int(seed_folder.name.split("_")[1])
+        run = comparison.load_run(folder, seed, algo, env)
+        if run is None:
+            continue
+        record = json.loads((comparison._run_folder(folder, seed, algo) / "run.json").read_text())
+        monitor = sorted(comparison._zoo_log(comparison._run_folder(folder, seed, algo), env).glob("*.monitor.csv"))[0]
+        _, lengths, times = comparison._read_monitor(monitor)
+        run["seed"] = seed
+        run["steps_per_s"] = float(record["steps_per_s"])
+        run["eval_wall_s"] = wall_time_at(run["eval_steps"], np.cumsum(lengths), times)
+        runs.append(run)
+    return runs
+
+
+def _cell(values: Sequence[float], digits: int = 0) -> str:
+    values = np.asarray([v for v in values if not math.isnan(v)], dtype=float)
+    if values.size == 0:
+        return "-"
+    if values.size == 1:
+        return f"{values[0]:,.{digits}f}"
+    return f"{values.mean():,.{digits}f} ± {values.std():,.{digits}f}"
+
+
+def _task_table(env: str, runs: dict[str, list[dict[str, Any]]]) -> tuple[list[str], dict[str, Any]]:
+    # the task's table (markdown lines) and its figures
+    budget = suite_tasks.SUITE[env]
+    budgets = [budget // 10, budget // 2, budget]
+    if suite_tasks.run_steps(env) > budget:
+        budgets.append(suite_tasks.run_steps(env))
+    header = ["algorithm", "seeds", *[f"evaluation at {b:,}" for b in budgets], "steps/s (median)", "wall time per run (s)"]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    figures: dict[str, Any] = {}
+    for algo, algo_runs in runs.items():
+        finals = {b: [eval_at(r["eval_steps"], r["eval_returns"], b) for r in algo_runs] for b in budgets}
+        steps_per_s = [r["steps_per_s"] for r in algo_runs]
+        wall = [r["wall_time_s"] for r in algo_runs]
+        figures[algo] = dict(
+            seeds=[r["seed"] for r in algo_runs], evaluation=finals, steps_per_s=steps_per_s, wall_time_s=wall
+        )
+        cells = [comparison._label(algo), str(len(algo_runs)), *[_cell(finals[b]) for b in budgets]]
+        cells += [f"{np.median(steps_per_s):,.0f}", f"{np.median(wall):,.0f}"]
+        lines.append("| " + " | ".join(cells) + " |")
+    published = []
+    zoo = suite_tasks.PUBLISHED.get(env, {})
+    if zoo:
+        listed = ", ".join(
+            f"{a.upper()} {score:,.0f} ({version}, {steps:,} steps)" for a, (score, version, steps) in zoo.items()
+        )
+        published.append(f"the RL Zoo's (one run each): {listed}")
+    if env in suite_tasks.STREAM_AC_REFERENCE:
+        score, version = suite_tasks.STREAM_AC_REFERENCE[env]
+        published.append(f"stream AC(lambda)'s: {score:,.0f} ({version}, steps not stated)")
+    if published:
+        lines += ["", "Published figures, " + "; ".join(published) + "."]
+    return lines, figures
+
+
+def _aggregates(
+    finals: dict[str, dict[str, list[float]]], envs: list[str], reps: int, seed: int
+) -> tuple[dict[str, Any], dict[str, np.ndarray] | None, list[str]]:
+    # rliable's aggregates of the normalised final scores, over the tasks where every algorithm has the same seeds
+    try:
+        from rliable import library as rly
+        from rliable import metrics
+    except ImportError:
+        warnings.warn("the aggregates need rliable: pip install 'sb3-tocla[benchmark]'", stacklevel=2)
+        return {}, None, envs
+
+    algos = [a for a in finals if all(env in finals[a] for env in envs)]
+    if not algos:
+        return {}, None, envs
+    n = min(len(finals[a][env]) for a in algos for env in envs)
+    if n == 0:
+        return {}, None, envs
+    scores = {a: np.array([[normalised(finals[a][env][i], env) for env in envs] for i in range(n)]) for a in algos}
+
+    def aggregate(x: np.ndarray) -> np.ndarray:
+        return np.array(
+            [
+                metrics.aggregate_iqm(x),
+                metrics.aggregate_mean(x),
+                metrics.aggregate_median(x),
+                metrics.aggregate_optimality_gap(x),
+            ]
+        )
+
+    np.random.seed(seed)  # rliable's bootstrap draws from numpy's global generator
+    points, intervals = rly.get_interval_estimates(scores, aggregate, reps=reps, confidence_interval_size=CONFIDENCE)
+    table = {
+        a: {
+            name: [float(points[a][k]), float(intervals[a][0][k]), float(intervals[a][1][k])]
+            for k, name in enumerate(("iqm", "mean", "median", "optimality_gap"))
+        }
+        for a in algos
+    }
+    return {"seeds": n, "tasks": envs, "normalised": {a: scores[a].tolist() for a in algos}, "metrics": table}, scores, []
+
+
+def suite_report(output: Path, reps: int = 2000, seed: int = 0) -> dict[str, Any]:
+    """
+    The suite's report from the finished runs in ``output`` (the folder of ``comparison --suite``).
+
+    :param output: the suite's folder, one comparison folder per task
+    :param reps: the bootstrap's replications for the aggregates' intervals
+    :param seed: the bootstrap's seed (numpy's global generator is seeded with it, for rliable)
+    :return: the summary written to ``summary.json``
+    """
+    envs = [env for env in suite_tasks.SUITE if any((output / env).glob("runs/seed_*/**/run.json"))]
+    if not envs:
+        raise SystemExit(f"no finished run in {output}")
+    lines = ["# The continuous-control suite: results", ""]
+    summary: dict[str, Any] = {"tasks": {}}
+    all_runs: dict[str, dict[str, list[dict[str, Any]]]] = {}
+    for env in envs:
+        runs = {a: r for a in comparison.ALGOS if (r := _runs(output / env, env, a))}
+        all_runs[env] = runs
+        table, figures = _task_table(env, runs)
+        summary["tasks"][env] = figures
+        lines += [f"## {env}", "", *table, ""]
+    # the aggregates of our algorithms with the recipe, at each task's budget
+    finals = {
+        algo: {
+            env: summary["tasks"][env][algo]["evaluation"][suite_tasks.SUITE[env]]
+            for env in envs
+            if algo in summary["tasks"][env]
+        }
+        for algo in comparison.ALGOS
+    }
+    finals = {a: f for a, f in finals.items() if f}
+    complete = [env for env in envs if all(env in f for f in finals.values())]
+    aggregates, scores, _ = _aggregates(finals, complete, reps, seed) if complete else ({}, None, [])
+    summary["aggregates"] = aggregates
+    if aggregates:
+        lines += [
+            "## Aggregates",
+            "",
+            f"Normalised final evaluation returns (0: random actions, 1: the solved return, else SAC's published figure) "
+            f"on {len(complete)} tasks ({', '.join(complete)}), {aggregates['seeds']} seeds each; "
+            f"{int(CONFIDENCE * 100)}% stratified-bootstrap intervals ({reps} replications, rliable).",
+            "",
+            "| algorithm | IQM | mean | median | optimality gap |",
+            "|---|---|---|---|---|",
+        ]
+        for algo, values in aggregates["metrics"].items():
+            cells = [f"{v[0]:.2f} [{v[1]:.2f}, {v[2]:.2f}]" for v in values.values()]
+            lines.append(f"| {comparison._label(algo)} | " + " | ".join(cells) + " |")
+        lines.append("")
+    (output / "benchmark.md").write_text("\n".join(lines))
+    (output / "summary.json").write_text(json.dumps(summary, indent=1, default=comparison._json_default) + "\n")
+    _plot_curves(output / "curves.png", all_runs)
+    _plot_wall_clock(output / "wall_clock.png", all_runs)
+    if scores is not None:
+        _plot_aggregates(output / "aggregates.png", scores, aggregates["metrics"], reps)
+    return summary
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib import pyplot as plt
+
+    return plt
+
+
+def _style(algo: str) -> str:
+    return "-" if algo in comparison.ALGORITHMS else ":" if algo in comparison.PAPER_VARIANTS else "--"
+
+
+def _plot_curves(path: Path, all_runs: dict[str, dict[str, list[dict[str, Any]]]]) -> None:
+    # evaluation return against steps, per task: the mean over seeds and its t interval
+    plt = _pyplot()
+    columns = 3
+    rows = math.ceil(len(all_runs) / columns)
+    figure, axes = plt.subplots(rows, columns, figsize=(5 * columns, 3.6 * rows), squeeze=False)
+    for axis, (env, runs) in zip(axes.flat, all_runs.items(), strict=False):
+        for algo, algo_runs in runs.items():
+            length = min(len(r["eval_steps"]) for r in algo_runs)
+            steps = algo_runs[0]["eval_steps"][:length]
+            mean, half = t_interval(np.array([r["eval_returns"][:length] for r in algo_runs]))
+            (line,) = axis.plot(steps, mean, _style(algo), label=f"{comparison._label(algo)} ({len(algo_runs)})")
+            axis.fill_between(steps, mean - half, mean + half, color=line.get_color(), alpha=0.15)
+        axis.set_title(env)
+        axis.set_xlabel("environment steps")
+        axis.set_ylabel("evaluation return")
+        axis.legend(fontsize="x-small")
+    for axis in list(axes.flat)[len(all_runs) :]:
+        axis.set_visible(False)
+    figure.suptitle(f"mean over seeds (their number in brackets), {int(CONFIDENCE * 100)}% t interval shaded")
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+
+
+def _plot_wall_clock(path: Path, all_runs: dict[str, dict[str, list[dict[str, Any]]]]) -> None:
+    # evaluation return against wall-clock seconds, on the tasks where SB3's algorithms ran too (else every task)
+    plt = _pyplot()
+    envs = [env for env, runs in all_runs.items() if any(a in runs for a in ("sac", "ppo"))] or list(all_runs)
+    figure, axes = plt.subplots(1, len(envs), figsize=(5.5 * len(envs), 4), squeeze=False)
+    for axis, env in zip(axes.flat, envs, strict=True):
+        for algo, algo_runs in all_runs[env].items():
+            for k, run in enumerate(algo_runs):
+                label = f"{comparison._label(algo)} ({len(algo_runs)})" if k == 0 else None
+                axis.plot(run["eval_wall_s"], run["eval_returns"], _style(algo), color=f"C{list(all_runs[env]).index(algo)}",
+                          label=label, alpha=0.8)  # fmt: skip
+        axis.set_title(env)
+        axis.set_xlabel("wall-clock seconds (one process, one thread)")
+        axis.set_ylabel("evaluation return")
+        axis.legend(fontsize="x-small")
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+
+
+def _plot_aggregates(path: Path, scores: dict[str, np.ndarray], metrics_table: dict[str, Any], reps: int) -> None:
+    # the IQM with its interval, and rliable's performance profiles of the normalised scores
+    from rliable import library as rly
+    from rliable import plot_utils
+
+    plt = _pyplot()
+    labels = [comparison._label(a) for a in scores]
+    figure, (left, right) = plt.subplots(1, 2, figsize=(12, 4.5), gridspec_kw={"width_ratios": [1, 1.6]})
+    for k, algo in enumerate(scores):
+        point, low, high = metrics_table[algo]["iqm"]
+        left.errorbar([point], [k], xerr=[[point - low], [high - point]], fmt="o", color=f"C{k}", capsize=4)
+    left.set_yticks(range(len(labels)), labels)
+    left.set_xlabel("IQM of the normalised score")
+    taus = np.linspace(-0.25, 1.5, 71)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        profiles, intervals = rly.create_performance_profile(scores, taus, reps=reps)
+    colors = {algo: f"C{k}" for k, algo in enumerate(scores)}
+    plot_utils.plot_performance_profiles(
+        profiles, taus, performance_profile_cis=intervals, xlabel=r"normalised score $\tau$", ax=right, colors=colors
+    )
+    right.legend(right.get_lines()[: len(labels)], labels, fontsize="small")
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)

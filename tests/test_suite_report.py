@@ -1,0 +1,94 @@
+"""The suite's report: its arithmetic, and the tables and aggregates it makes from run folders."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from sb3_tocla.zoo import suite as suite_tasks
+from sb3_tocla.zoo.suite_report import eval_at, normalised, suite_report, t_interval, wall_time_at
+
+
+def test_eval_at_takes_the_last_evaluation_within_the_budget():
+    steps, returns = np.array([100, 200, 300]), np.array([1.0, 2.0, 3.0])
+    assert eval_at(steps, returns, 250) == 2.0 and eval_at(steps, returns, 300) == 3.0
+    assert math.isnan(eval_at(steps, returns, 50))
+
+
+def test_normalised_scores_put_random_at_0_and_the_reference_at_1():
+    for env in suite_tasks.SUITE:
+        assert normalised(suite_tasks.RANDOM_SCORES[env], env) == 0.0
+        assert normalised(suite_tasks.REFERENCE_SCORES[env], env) == pytest.approx(1.0)
+    assert suite_tasks.REFERENCE_SCORES["Pendulum-v1"] == -200.0  # solved, where the suite says so
+    assert suite_tasks.REFERENCE_SCORES["Hopper-v5"] == suite_tasks.PUBLISHED["Hopper-v5"]["sac"][0]
+
+
+def test_t_interval():
+    values = np.array([[1.0, 10.0], [3.0, 10.0], [5.0, 13.0]])
+    mean, half = t_interval(values)
+    assert mean.tolist() == [3.0, 11.0]
+    assert half[0] == pytest.approx(stats.t.ppf(0.975, 2) * 2.0 / math.sqrt(3))
+    assert t_interval(values[:1])[1].tolist() == [0.0, 0.0]
+
+
+def test_wall_time_at_interpolates_between_episode_ends():
+    times = wall_time_at(np.array([0, 50, 100, 150]), np.array([100, 200]), np.array([2.0, 6.0]))
+    assert times.tolist() == [0.0, 1.0, 2.0, 4.0]
+
+
+def _fake_run(folder, env, algo, seed, finals, steps_per_s=1000.0):
+    # a finished run as the comparison records it: run.json, the Monitor file and evaluations.npz
+    run = folder / "runs" / f"seed_{seed}" / algo
+    log = run / f"{env}_1"
+    log.mkdir(parents=True)
+    budget = suite_tasks.SUITE[env]
+    evals = np.arange(1, 21) * suite_tasks.eval_freq(env)
+    results = np.linspace(finals / 2, finals, len(evals))[:, None].repeat(2, axis=1)
+    np.savez(log / "evaluations.npz", timesteps=evals, results=results, ep_lengths=np.ones_like(results))
+    lengths = [budget // 4] * 4
+    rows = "".join(f"{-1.0},{n},{(k + 1) * 10.0}\n" for k, n in enumerate(lengths))
+    (log / "0.monitor.csv").write_text('#{"t_start": 0, "env_id": "x"}\nr,l,t\n' + rows)
+    record = {"algo": algo, "seed": seed, "env": env, "steps": budget, "wall_time_s": budget / steps_per_s}
+    (run / "run.json").write_text(json.dumps({**record, "steps_per_s": steps_per_s}))
+
+
+def test_the_report_of_two_tasks(tmp_path):
+    finals = {
+        ("Pendulum-v1", "tocla"): [-400.0, -300.0],
+        ("Pendulum-v1", "stream_ac"): [-200.0, -250.0],
+        ("HalfCheetah-v5", "tocla"): [3000.0, 4000.0],
+        ("HalfCheetah-v5", "stream_ac"): [2000.0, 1000.0],
+    }
+    for (env, algo), values in finals.items():
+        for seed, final in enumerate(values):
+            _fake_run(tmp_path / env, env, algo, seed, final, steps_per_s=1000.0 * (seed + 1))
+    summary = suite_report(tmp_path, reps=100)
+    report = (tmp_path / "benchmark.md").read_text()
+
+    # each task's table: the evaluation at 10%, 50% and 100% of the budget, mean ± std over seeds
+    def cells(values):  # at 10%, 50% and 100%: the 2nd, 10th and 20th of 20 evaluations, from final / 2 to final
+        curves = [np.linspace(v / 2, v, 20) for v in values]
+        return " | ".join(
+            f"{np.mean([c[k] for c in curves]):,.0f} ± {np.std([c[k] for c in curves]):,.0f}" for k in (1, 9, 19)
+        )
+
+    # steps/s: the median of 1,000 and 2,000; wall time per run: the median of budget / steps/s
+    assert f"| TOCLA | 2 | {cells([-400.0, -300.0])} | 1,500 | 75 |" in report
+    assert f"| StreamAC | 2 | {cells([2000.0, 1000.0])} | 1,500 | 750 |" in report
+    assert summary["tasks"]["Pendulum-v1"]["tocla"]["evaluation"][100_000] == [-400.0, -300.0]
+    assert summary["tasks"]["HalfCheetah-v5"]["tocla"]["steps_per_s"] == [1000.0, 2000.0]
+    assert "SAC 9,536 (HalfCheetah-v3, 1,000,000 steps)" in report
+    # the aggregates: rliable's IQM of the normalised final scores (2 tasks x 2 seeds: the middle two of four)
+    tocla = sorted(normalised(v, env) for (env, algo), vs in finals.items() if algo == "tocla" for v in vs)
+    iqm = summary["aggregates"]["metrics"]["tocla"]["iqm"]
+    assert iqm[0] == pytest.approx(np.mean(tocla[1:3])) and iqm[1] <= iqm[0] <= iqm[2]
+    assert summary["aggregates"]["tasks"] == ["Pendulum-v1", "HalfCheetah-v5"]
+    for picture in ("curves.png", "wall_clock.png", "aggregates.png"):
+        assert (tmp_path / picture).stat().st_size > 10_000
+
+
+def test_the_report_needs_a_finished_run(tmp_path):
+    with pytest.raises(SystemExit, match="no finished run"):
+        suite_report(tmp_path)
