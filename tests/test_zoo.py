@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import inspect
 import json
+import math
 
 import numpy as np
 import optuna
@@ -417,3 +418,20 @@ def test_comparison_refuses_a_bad_value_of_every_option_before_any_work(tmp_path
     if code == 2:
         assert message in capsys.readouterr().err
     assert not output.exists()  # nothing written
+
+
+def test_stop_training_after_ends_learn_on_time():
+    import time
+
+    from stable_baselines3 import A2C
+
+    from sb3_tocla.zoo.callbacks import StopTrainingAfter
+
+    model = A2C("MlpPolicy", "Pendulum-v1", n_steps=8, device="cpu", seed=0)
+    start = time.perf_counter()
+    model.learn(10**9, callback=StopTrainingAfter(1.5))
+    elapsed = time.perf_counter() - start
+    assert 1.5 <= elapsed < 4.0 and 0 < model.num_timesteps < 10**6
+    for bad in (0, -1.0, math.inf, "10", True):
+        with pytest.raises(ValueError, match="seconds must be a number of seconds > 0"):
+            StopTrainingAfter(bad)
