@@ -392,6 +392,7 @@ COMPARISON_REFUSALS = [
     (["--eval-freq", "3000"], "argument --eval-freq: must be <= --steps (2000), got 3000"),
     (["--eval-episodes", "0"], "argument --eval-episodes: must be an integer >= 1, got '0'"),
     (["--workers", "0"], "argument --workers: must be an integer >= 1, got '0'"),
+    (["--hyperparams", "td_lambda=0.5"], "argument --hyperparams: must be NAME:VALUE (as the Zoo's --hyperparams), got"),
     (["--budgets", "1000", "0"], "argument --budgets: must be an integer >= 1, got '0'"),
     (["--budgets", "5000"], "argument --budgets: each must be <= the steps of every run (2000), got [5000]"),
     (["--solved-return", "nan"], "argument --solved-return: must be a finite number, got 'nan'"),
@@ -435,3 +436,13 @@ def test_stop_training_after_ends_learn_on_time():
     for bad in (0, -1.0, math.inf, "10", True):
         with pytest.raises(ValueError, match="seconds must be a number of seconds > 0"):
             StopTrainingAfter(bad)
+
+
+def test_hyperparameter_overrides_go_to_every_run_and_are_settings(tmp_path):
+    settings = {"env": ENV, "steps": 100, "eval_freq": 50, "eval_episodes": 1, "hyperparams": ["bootstrap_time_limits:True"]}
+    command = comparison._command(settings, "tocla", 0, tmp_path)
+    assert command[-2:] == ["--hyperparams", "bootstrap_time_limits:True"]
+    assert "--hyperparams" not in comparison._command({**settings, "hyperparams": []}, "tocla", 0, tmp_path)
+    comparison._check_settings(tmp_path, settings)
+    with pytest.raises(SystemExit, match=r"hyperparams=\['bootstrap_time_limits:True'\] \(asked \[\]\)"):
+        comparison._check_settings(tmp_path, {k: v for k, v in settings.items() if k != "hyperparams"})

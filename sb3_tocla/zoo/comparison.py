@@ -72,7 +72,9 @@ PAPER_VARIANTS = tuple(f"{spec.zoo_name}_paper" for spec in registry.ALGORITHMS.
 
 #: every algorithm of the comparison by its Zoo name, ours (:data:`sb3_tocla.zoo.ALGORITHMS`) first
 ALGOS = (*ALGORITHMS, *PAPER_VARIANTS, "sac", "td3", "ppo", "a2c")
-_SETTINGS = ("env", "steps", "eval_freq", "eval_episodes")
+_SETTINGS = ("env", "steps", "eval_freq", "eval_episodes", "hyperparams")
+#: the value of a setting that a comparison.json written before it existed lacks
+_UNSET = {"hyperparams": []}
 _PAPER_HYPERPARAMS = Path(__file__).parent / "hyperparams" / "paper"
 
 
@@ -121,6 +123,7 @@ def _command(settings: dict[str, Any], algo: str, seed: int, output: Path) -> li
         str(settings["eval_episodes"]),
         "--num-threads",
         "1",
+        *(["--hyperparams", *settings["hyperparams"]] if settings.get("hyperparams") else []),
     ]
 
 
@@ -173,9 +176,12 @@ def _check_settings(output: Path, settings: dict[str, Any]) -> None:
     path = output / "comparison.json"
     if path.exists():
         recorded = json.loads(path.read_text())
-        different = [key for key in _SETTINGS if recorded.get(key) != settings[key]]
+        different = [key for key in _SETTINGS if recorded.get(key, _UNSET.get(key)) != settings.get(key, _UNSET.get(key))]
         if different:
-            listed = ", ".join(f"{key}={recorded.get(key)!r} (asked {settings[key]!r})" for key in different)
+            listed = ", ".join(
+                f"{key}={recorded.get(key, _UNSET.get(key))!r} (asked {settings.get(key, _UNSET.get(key))!r})"
+                for key in different
+            )
             raise SystemExit(f"{output} holds a comparison with other settings: {listed}; choose another --output")
     else:
         output.mkdir(parents=True, exist_ok=True)
@@ -457,6 +463,14 @@ def _has_hyperparams(algo: str, env: str) -> bool:
     return env in entries or "default" in entries or atari
 
 
+def _hyperparameter(text: str) -> str:
+    # one of the Zoo's --hyperparams entries, NAME:VALUE
+    name, colon, value = text.partition(":")
+    if not colon or not name.isidentifier() or not value:
+        raise argparse.ArgumentTypeError(f"must be NAME:VALUE (as the Zoo's --hyperparams), got {text!r}")
+    return text
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of :func:`main`."""
     parser = argparse.ArgumentParser(
@@ -480,6 +494,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument(
         "--envs", nargs="+", choices=list(suite_tasks.SUITE), metavar="ENV", help="with --suite: these of its tasks only"
+    )
+    parser.add_argument(
+        "--hyperparams",
+        nargs="+",
+        type=_hyperparameter,
+        metavar="NAME:VALUE",
+        help="override these entries of every run's hyper-parameters, as the Zoo's --hyperparams "
+        "(e.g. bootstrap_time_limits:True env_wrapper:None); part of the comparison's settings",
     )
     parser.add_argument("--workers", type=positive_int, default=1, help="runs at a time (one process each)")
     parser.add_argument(
@@ -532,6 +554,8 @@ def _compare(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
         if getattr(args, name) is None:
             setattr(args, name, value)
     settings = {"env": args.env, "steps": args.steps, "eval_freq": args.eval_freq, "eval_episodes": args.eval_episodes}
+    if args.hyperparams:
+        settings["hyperparams"] = list(args.hyperparams)
     if args.report_only:
         if not (args.output / "comparison.json").exists():
             raise SystemExit(f"no comparison in {args.output}: run it first (without --report-only)")
@@ -591,8 +615,9 @@ def _compare_suite(parser: argparse.ArgumentParser, args: argparse.Namespace) ->
         missing = [f"{env} of {a}" for env in envs for a in args.algos if not _has_hyperparams(a, env)]
         if missing:
             parser.error(f"argument --algos: no hyper-parameters for {', '.join(missing)}")
+        overrides = {"hyperparams": list(args.hyperparams)} if args.hyperparams else {}
         jobs = [
-            Job(args.output / env, _suite_settings(env), algo, seed)
+            Job(args.output / env, {**_suite_settings(env), **overrides}, algo, seed)
             for seed in range(args.seeds)
             for env in envs
             for algo in args.algos
