@@ -6,6 +6,7 @@ from __future__ import annotations
 import inspect
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import optuna
@@ -446,3 +447,18 @@ def test_hyperparameter_overrides_go_to_every_run_and_are_settings(tmp_path):
     comparison._check_settings(tmp_path, settings)
     with pytest.raises(SystemExit, match=r"hyperparams=\['bootstrap_time_limits:True'\] \(asked \[\]\)"):
         comparison._check_settings(tmp_path, {k: v for k, v in settings.items() if k != "hyperparams"})
+
+
+def test_sb3_algorithms_get_the_zoos_v4_hyperparameters_on_the_v5_tasks(tmp_path):
+    import rl_zoo3
+
+    zoo = Path(rl_zoo3.__file__).parent / "hyperparams"
+    for algo in ("sac", "ppo"):
+        theirs = yaml.safe_load((zoo / f"{algo}.yml").read_text())
+        ours = yaml.safe_load((hyperparams_file("tocla").parent / "sb3" / f"{algo}.yml").read_text())
+        assert ours == {f"{t}-v5": theirs[f"{t}-v4"] for t in ("Hopper", "Walker2d", "HalfCheetah", "Ant")}
+        settings = {"env": "Hopper-v5", "steps": 100, "eval_freq": 50, "eval_episodes": 1}
+        command = comparison._command(settings, algo, 0, tmp_path)
+        assert command[command.index("--conf-file") + 1].endswith(f"sb3/{algo}.yml")
+        # elsewhere the Zoo's own file, as its train finds it
+        assert "--conf-file" not in comparison._command({**settings, "env": "Pendulum-v1"}, algo, 0, tmp_path)

@@ -76,6 +76,8 @@ _SETTINGS = ("env", "steps", "eval_freq", "eval_episodes", "hyperparams")
 #: the value of a setting that a comparison.json written before it existed lacks
 _UNSET = {"hyperparams": []}
 _PAPER_HYPERPARAMS = Path(__file__).parent / "hyperparams" / "paper"
+#: the Zoo's own hyper-parameters of SB3's algorithms for the tasks it has none for under their names (v5 MuJoCo)
+_SB3_HYPERPARAMS = Path(__file__).parent / "hyperparams" / "sb3"
 
 
 def _zoo_algo(algo: str) -> str:
@@ -100,7 +102,8 @@ def _zoo_log(run_folder: Path, env: str) -> Path:
 
 
 def _command(settings: dict[str, Any], algo: str, seed: int, output: Path) -> list[str]:
-    conf = ["--conf-file", str(_hyperparams_path(algo))] if algo in PAPER_VARIANTS else []
+    own = algo in PAPER_VARIANTS or _hyperparams_path(algo, settings["env"]).parent == _SB3_HYPERPARAMS
+    conf = ["--conf-file", str(_hyperparams_path(algo, settings["env"]))] if own else []
     return [
         sys.executable,
         "-m",
@@ -442,12 +445,19 @@ def _plot(path: Path, grid: np.ndarray, curves: dict[str, np.ndarray], env: str,
     plt.close(figure)
 
 
-def _hyperparams_path(algo: str) -> Path:
-    # the hyper-parameter file the Zoo's train reads for an algorithm: ours, the paper's settings, or the Zoo's own
+def _hyperparams_path(algo: str, env: str | None = None) -> Path:
+    # the hyper-parameter file the Zoo's train reads for an algorithm on an env: ours, the paper's settings, or
+    # for SB3's algorithms the Zoo's own (ours of hyperparams/sb3/ where it has the env: the Zoo's v4 entries as v5)
     if algo in ALGORITHMS:
         return hyperparams_file(algo)
     if algo in PAPER_VARIANTS:
         return _PAPER_HYPERPARAMS / f"{_zoo_algo(algo)}.yml"
+    ours = _SB3_HYPERPARAMS / f"{algo}.yml"
+    if env is not None and ours.exists():
+        import yaml
+
+        if env in (yaml.safe_load(ours.read_text()) or {}):
+            return ours
     import rl_zoo3
 
     return Path(rl_zoo3.__file__).parent / "hyperparams" / f"{algo}.yml"
@@ -458,7 +468,7 @@ def _has_hyperparams(algo: str, env: str) -> bool:
     import gymnasium as gym
     import yaml
 
-    entries = yaml.safe_load(_hyperparams_path(algo).read_text()) or {}
+    entries = yaml.safe_load(_hyperparams_path(algo, env).read_text()) or {}
     atari = "atari" in entries and "AtariEnv" in str(gym.spec(env).entry_point)
     return env in entries or "default" in entries or atari
 
@@ -573,7 +583,7 @@ def _compare(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
         if missing:
             parser.error(
                 f"argument --env: no hyper-parameters for {args.env} of {', '.join(missing)} "
-                f"(in {', '.join(str(_hyperparams_path(a)) for a in missing)})"
+                f"(in {', '.join(str(_hyperparams_path(a, args.env)) for a in missing)})"
             )
         executor, client = dask_executor(args.dask_scheduler, parser)
         try:
