@@ -219,7 +219,9 @@ def suite_report(output: Path, reps: int = 2000, seed: int = 0) -> dict[str, Any
         for algo in comparison.ALGOS
     }
     finals = {a: f for a, f in finals.items() if f}
-    complete = [env for env in envs if all(env in f for f in finals.values())]
+    # the tasks every algorithm of ours with the recipe has finished; other rows join where they have them all
+    ours = [a for a in finals if a in comparison.ALGORITHMS] or list(finals)
+    complete = [env for env in envs if all(env in finals[a] for a in ours)]
     aggregates, scores, _ = _aggregates(finals, complete, reps, seed) if complete else ({}, None, [])
     summary["aggregates"] = aggregates
     if aggregates:
