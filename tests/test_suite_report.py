@@ -8,7 +8,7 @@ import pytest
 from scipy import stats
 
 from sb3_tocla.zoo import suite as suite_tasks
-from sb3_tocla.zoo.suite_report import eval_at, normalised, suite_report, t_interval, wall_time_at
+from sb3_tocla.zoo.suite_report import eval_at, eval_within, normalised, suite_report, t_interval, wall_time_at
 
 
 def test_eval_at_takes_the_last_evaluation_within_the_budget():
@@ -36,6 +36,12 @@ def test_t_interval():
 def test_wall_time_at_interpolates_between_episode_ends():
     times = wall_time_at(np.array([0, 50, 100, 150]), np.array([100, 200]), np.array([2.0, 6.0]))
     assert times.tolist() == [0.0, 1.0, 2.0, 4.0]
+
+
+def test_eval_within_takes_the_last_evaluation_within_the_seconds():
+    seconds, returns = np.array([10.0, 20.0, 30.0]), np.array([1.0, 2.0, 3.0])
+    assert eval_within(seconds, returns, 25.0) == 2.0 and eval_within(seconds, returns, 30.0) == 3.0
+    assert math.isnan(eval_within(seconds, returns, 5.0))
 
 
 def _fake_run(folder, env, algo, seed, finals, steps_per_s=1000.0):
@@ -92,3 +98,38 @@ def test_the_report_of_two_tasks(tmp_path):
 def test_the_report_needs_a_finished_run(tmp_path):
     with pytest.raises(SystemExit, match="no finished run"):
         suite_report(tmp_path)
+
+
+def _fake_wall_clock_run(folder, env, algo, seed, seconds, steps_per_s):
+    # an SB3 run stopped by the clock: 6 episodes of 5,000 steps, one every 5 s, an evaluation at each end
+    run = folder / "runs" / f"seed_{seed}" / algo
+    log = run / f"{env}_1"
+    log.mkdir(parents=True)
+    evals = np.arange(1, 7) * 5_000
+    results = (np.arange(1, 7) * 100.0 + seed)[:, None].repeat(2, axis=1)
+    np.savez(log / "evaluations.npz", timesteps=evals, results=results, ep_lengths=np.ones_like(results))
+    rows = "".join(f"-1.0,5000,{(k + 1) * 5.0}\n" for k in range(6))
+    (log / "0.monitor.csv").write_text('#{"t_start": 0, "env_id": "x"}\nr,l,t\n' + rows)
+    record = {"algo": algo, "seed": seed, "env": env, "steps": 1_000_000, "seconds": seconds, "steps_run": 30_000}
+    (run / "run.json").write_text(json.dumps({**record, "wall_time_s": 31.0, "steps_per_s": steps_per_s}))
+    (folder / "comparison.json").write_text(json.dumps({"env": env, "seconds": seconds}))
+
+
+def test_the_report_sets_sb3s_wall_clock_runs_beside_ours_at_their_seconds(tmp_path):
+    env = "HalfCheetah-v5"
+    for seed, final in enumerate([3000.0, 4000.0]):
+        # ours: 4 episodes of 250,000 steps, one every 10 s, an evaluation every 50,000 steps
+        _fake_run(tmp_path / env, env, "tocla", seed, final)
+        _fake_wall_clock_run(tmp_path / env / "wall-clock" / "sac", env, "sac", seed, 30.0, steps_per_s=900.0 + seed)
+    summary = suite_report(tmp_path, reps=100)
+    report = (tmp_path / "benchmark.md").read_text()
+    assert "ran 30 s a run" in report
+    # in 30 s ours reached 750,000 steps, its 15th evaluation (at 2 s an evaluation) the last within them
+    within = [np.linspace(v / 2, v, 20)[14] for v in (3000.0, 4000.0)]
+    assert f"| TOCLA | 2 | {np.mean(within):,.0f} ± {np.std(within):,.0f} | 750,000 | 1,000 |" in report
+    # SAC's last evaluations (600 and 601) and its steps, from the Monitor
+    assert "| SAC | 2 | 600 ± 0 | 30,000 | 900 |" in report
+    figures = summary["wall_clock"][env]
+    assert figures["seconds"] == 30.0 and figures["sac"]["evaluation"] == [600.0, 601.0]
+    assert figures["tocla"]["steps"] == [750_000.0, 750_000.0]
+    assert (tmp_path / "wall_clock.png").stat().st_size > 10_000

@@ -18,6 +18,7 @@ from sb3_tocla.experiments.paper import TABLE_III
 from sb3_tocla.tuning.search_spaces import LEARNING_RATE_RANGE
 from sb3_tocla.version import __version__
 from sb3_tocla.zoo import ALGORITHMS, _train_args, comparison, hyperparams_file, main, register, sample_params
+from sb3_tocla.zoo import suite as suite_tasks
 from sb3_tocla.zoo.curves import RunCurve, merge_episodes, return_at, solve_step, training_curve
 from sb3_tocla.zoo.suite import LONG_RUNS, SUITE, eval_freq, run_steps
 
@@ -289,6 +290,65 @@ def test_the_suite_runs_each_task_in_its_folder_and_reports(tmp_path, capsys, mo
     capsys.readouterr()
     comparison.main(args)
     assert "2 runs already finished" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_sb3s_wall_clock_runs_get_the_wall_time_of_ours(tmp_path, capsys, monkeypatch):
+    # a smoke suite of one task, our TOCLA on it, then SAC for the wall time TOCLA took to the budget
+    monkeypatch.setattr(
+        comparison, "_suite_settings", lambda env: {"env": env, "steps": 600, "eval_freq": 300, "eval_episodes": 1}
+    )
+    monkeypatch.setattr(suite_tasks, "SUITE", {"Pendulum-v1": 600})
+    monkeypatch.setattr(suite_tasks, "WALL_CLOCK_TASKS", ("Pendulum-v1",))
+    monkeypatch.setattr(suite_tasks, "WALL_CLOCK_EVAL_FREQ", {"sac": 200, "ppo": 200})
+    output = tmp_path / "suite"
+    base = ["--suite", "--seeds", "1", "--output", str(output)]
+    wall_clock = [*base, "--wall-clock", "--algos", "sac"]
+    with pytest.raises(SystemExit, match="no finished run of ours on Pendulum-v1"):
+        comparison.main(wall_clock)
+    comparison.main([*base, "--algos", "tocla"])
+    ours = output / "Pendulum-v1" / "runs" / "seed_0" / "tocla" / "Pendulum-v1_1"
+    rows = (ours / "0.monitor.csv").read_text().splitlines()[2:]
+    assert len(rows) == 3  # 3 episodes of 200 steps: the budget's wall time is the third's end
+    seconds = math.ceil(float(rows[-1].split(",")[2]))
+    comparison.main(wall_clock)
+    folder = output / "Pendulum-v1" / "wall-clock" / "sac"
+    settings = json.loads((folder / "comparison.json").read_text())
+    assert settings == {"env": "Pendulum-v1", "steps": 600, "eval_freq": 200, "eval_episodes": 1, "hyperparams": [],
+                        "seconds": seconds}  # fmt: skip
+    record = json.loads((folder / "runs" / "seed_0" / "sac" / "run.json").read_text())
+    stop = "sb3_tocla.zoo.callbacks.StopTrainingAfter"
+    assert any(stop in part and f"'seconds': {seconds}" in part for part in record["command"])
+    # its steps: those of its finished episodes (the clock may have stopped it before the budget)
+    lengths = [int(row.split(",")[1]) for row in (folder / "runs" / "seed_0" / "sac" / "Pendulum-v1_1" / "0.monitor.csv")
+               .read_text().splitlines()[2:]]  # fmt: skip
+    assert 0 < record["steps_run"] == sum(lengths) <= 600
+    assert record["steps_per_s"] == pytest.approx(record["steps_run"] / record["wall_time_s"])
+    report = (output / "benchmark.md").read_text()
+    assert f"ran {seconds:,} s a run" in report and "| SAC | 1 |" in report and "| TOCLA | 1 |" in report
+    # resumed with its recorded seconds; a wrong algorithm or task is refused by name
+    capsys.readouterr()
+    comparison.main(wall_clock)
+    assert f"Pendulum-v1 sac: {seconds:g} s a run" in capsys.readouterr().out
+    for extra, message in [
+        (
+            ["--algos", "tocla"],
+            "argument --algos: with --wall-clock, SB3's algorithms of the wall-clock runs (sac, ppo), got tocla",
+        ),
+        (
+            ["--envs", "Pendulum-v1", "--hyperparams", "callback:None"],
+            "argument --hyperparams: not callback with --wall-clock",
+        ),
+    ]:
+        with pytest.raises(SystemExit) as exit_info:
+            comparison.main([*base, "--wall-clock", *extra])
+        assert exit_info.value.code == 2 and message in capsys.readouterr().err
+
+
+def test_wall_clock_is_a_suite_option(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        comparison.main(["--output", str(tmp_path), "--wall-clock"])
+    assert exit_info.value.code == 2 and "argument --wall-clock: only with --suite" in capsys.readouterr().err
 
 
 @pytest.mark.slow

@@ -7,7 +7,9 @@ ours), at one budget of environment steps and over the same seeds; ``ac_paper``,
 
 ``--suite`` runs the continuous-control suite instead (:mod:`sb3_tocla.zoo.suite`, docs/benchmark.md):
 every task with its own budget and evaluation schedule, one comparison folder per task
-(``<output>/<env>/``), the runs of every task and seed in one queue, seed by seed.
+(``<output>/<env>/``), the runs of every task and seed in one queue, seed by seed; with
+``--wall-clock`` SB3's SAC and PPO on the suite's wall-clock tasks for the wall time of our runs
+there (``<output>/<env>/wall-clock/<algo>/``, each run stopped at the budget or at those seconds).
 
 ``python -m sb3_tocla.zoo.comparison --output results/comparison`` runs every (algorithm, seed)
 pair as its own ``python -m sb3_tocla.zoo train`` process, ``--workers`` at a time, then writes the
@@ -26,7 +28,9 @@ Layout of the output folder::
                                              the model and the hyper-parameters it used
     runs/seed_<s>/paper/<algo>/...           the same, of an algorithm with the paper's settings (<algo>_paper)
     runs/seed_<s>/<algo>/run.json            written when the run finished: the settings, the
-                                             command, the package's version, the wall time, steps/s
+                                             command, the package's version, the wall time, the
+                                             steps it ran (with a wall-clock budget: those of its
+                                             finished episodes) and steps/s
     runs/seed_<s>/<algo>.log                 the Zoo's output
     comparison.md, comparison.png, summary.json
 """
@@ -64,7 +68,19 @@ from sb3_tocla.zoo import ALGORITHMS, hyperparams_file
 from sb3_tocla.zoo import suite as suite_tasks
 from sb3_tocla.zoo.curves import WINDOW, merge_episodes, return_at, solve_step, training_curve
 
-__all__ = ["ALGOS", "PAPER_VARIANTS", "Job", "build_parser", "load_run", "main", "report", "run_all", "run_jobs"]
+__all__ = [
+    "ALGOS",
+    "PAPER_VARIANTS",
+    "Job",
+    "build_parser",
+    "load_run",
+    "main",
+    "our_wall_time",
+    "report",
+    "run_all",
+    "run_jobs",
+    "wall_clock_folder",
+]
 
 #: the paper's four with the paper's settings, each trained by the Zoo as its algorithm with
 #: ``sb3_tocla/zoo/hyperparams/paper/<algo>.yml``
@@ -72,9 +88,9 @@ PAPER_VARIANTS = tuple(f"{spec.zoo_name}_paper" for spec in registry.ALGORITHMS.
 
 #: every algorithm of the comparison by its Zoo name, ours (:data:`sb3_tocla.zoo.ALGORITHMS`) first
 ALGOS = (*ALGORITHMS, *PAPER_VARIANTS, "sac", "td3", "ppo", "a2c")
-_SETTINGS = ("env", "steps", "eval_freq", "eval_episodes", "hyperparams")
+_SETTINGS = ("env", "steps", "eval_freq", "eval_episodes", "hyperparams", "seconds")
 #: the value of a setting that a comparison.json written before it existed lacks
-_UNSET = {"hyperparams": []}
+_UNSET = {"hyperparams": [], "seconds": None}
 _PAPER_HYPERPARAMS = Path(__file__).parent / "hyperparams" / "paper"
 #: the Zoo's own hyper-parameters of SB3's algorithms for the tasks it has none for under their names (v5 MuJoCo)
 _SB3_HYPERPARAMS = Path(__file__).parent / "hyperparams" / "sb3"
@@ -104,6 +120,11 @@ def _zoo_log(run_folder: Path, env: str) -> Path:
 def _command(settings: dict[str, Any], algo: str, seed: int, output: Path) -> list[str]:
     own = algo in PAPER_VARIANTS or _hyperparams_path(algo, settings["env"]).parent == _SB3_HYPERPARAMS
     conf = ["--conf-file", str(_hyperparams_path(algo, settings["env"]))] if own else []
+    hyperparams = list(settings.get("hyperparams") or [])
+    if settings.get("seconds"):
+        # a wall-clock budget: the run ends at the steps or the seconds, whichever comes first
+        stop = {"sb3_tocla.zoo.callbacks.StopTrainingAfter": {"seconds": settings["seconds"], "verbose": 1}}
+        hyperparams.append(f"callback:[{stop!r}]")
     return [
         sys.executable,
         "-m",
@@ -126,7 +147,7 @@ def _command(settings: dict[str, Any], algo: str, seed: int, output: Path) -> li
         str(settings["eval_episodes"]),
         "--num-threads",
         "1",
-        *(["--hyperparams", *settings["hyperparams"]] if settings.get("hyperparams") else []),
+        *(["--hyperparams", *hyperparams] if hyperparams else []),
     ]
 
 
@@ -161,18 +182,26 @@ def _run_one(
         tail = log.read_text().splitlines()[-40:]
         error.write_text(f"exit status {returncode}: {' '.join(command)}\n" + "\n".join(tail) + "\n")
         return False, wall_time
+    # the steps it ran: the budget, or with a wall-clock budget those of its finished episodes
+    steps = _episode_steps(folder, settings["env"]) if settings.get("seconds") else settings["steps"]
     record = {
         "algo": algo,
         "seed": seed,
         **settings,
         "wall_time_s": wall_time,
-        "steps_per_s": settings["steps"] / wall_time,
+        "steps_run": steps,
+        "steps_per_s": steps / wall_time,
         "command": command[1:],
         "sb3_tocla": __version__,
         "python": sys.version.split()[0],
     }
     _write_atomic(folder / "run.json", json.dumps(record, indent=2) + "\n")
     return True, wall_time
+
+
+def _episode_steps(run_folder: Path, env: str) -> int:
+    # the steps of a run's finished episodes, from its Monitor files
+    return int(sum(_read_monitor(path)[1].sum() for path in _zoo_log(run_folder, env).glob("*.monitor.csv")))
 
 
 def _check_settings(output: Path, settings: dict[str, Any]) -> None:
@@ -490,7 +519,13 @@ def build_parser() -> argparse.ArgumentParser:
         "not, and the same command trains them again.",
     )
     parser.add_argument("--output", type=directory, required=True, help="the comparison's folder (resumed if it exists)")
-    parser.add_argument("--algos", nargs="+", choices=ALGOS, default=list(ALGOS), help="the algorithms (Zoo names)")
+    parser.add_argument(
+        "--algos",
+        nargs="+",
+        choices=ALGOS,
+        help="the algorithms (Zoo names; default: all, with --suite ours with the recipe, "
+        f"with --wall-clock {' '.join(suite_tasks.WALL_CLOCK_EVAL_FREQ)})",
+    )
     parser.add_argument("--seeds", type=positive_int, default=10, help="seeds 0 .. N-1")
     parser.add_argument("--env", type=env_id, help="gymnasium environment id (default: MountainCarContinuous-v0)")
     parser.add_argument("--steps", type=positive_int, help="environment steps of every run (default: 50000)")
@@ -504,6 +539,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument(
         "--envs", nargs="+", choices=list(suite_tasks.SUITE), metavar="ENV", help="with --suite: these of its tasks only"
+    )
+    parser.add_argument(
+        "--wall-clock",
+        action="store_true",
+        help="with --suite: SB3's algorithms on "
+        f"{' and '.join(suite_tasks.WALL_CLOCK_TASKS)} (those of --envs) for the wall time of our finished runs "
+        "at the budget, in <output>/<env>/wall-clock/<algo>/ (the report's return-against-seconds curves)",
     )
     parser.add_argument(
         "--hyperparams",
@@ -552,14 +594,17 @@ _DEFAULTS = {"env": "MountainCarContinuous-v0", "steps": 50_000, "eval_freq": 10
 def _compare(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     import gymnasium as gym
 
-    twice = sorted({a for a in args.algos if args.algos.count(a) > 1})
+    twice = sorted({a for a in args.algos or () if args.algos.count(a) > 1})
     if twice:
         parser.error(f"argument --algos: each algorithm once, got {', '.join(twice)} more than once")
+    if args.wall_clock and not args.suite:
+        parser.error("argument --wall-clock: only with --suite")
     if args.suite:
         _compare_suite(parser, args)
         return
     if args.envs:
         parser.error("argument --envs: only with --suite (give one task with --env)")
+    args.algos = args.algos or list(ALGOS)
     for name, value in _DEFAULTS.items():
         if getattr(args, name) is None:
             setattr(args, name, value)
@@ -621,6 +666,10 @@ def _compare_suite(parser: argparse.ArgumentParser, args: argparse.Namespace) ->
     if given:
         parser.error(f"argument --suite: not with {', '.join(given)}: the suite sets them for each task")
     envs = args.envs or list(suite_tasks.SUITE)
+    if args.wall_clock:
+        _compare_wall_clock(parser, args, envs)
+        return
+    args.algos = args.algos or list(ALGORITHMS)
     if not args.report_only:
         missing = [f"{env} of {a}" for env in envs for a in args.algos if not _has_hyperparams(a, env)]
         if missing:
@@ -648,13 +697,111 @@ def _compare_suite(parser: argparse.ArgumentParser, args: argparse.Namespace) ->
         budgets = sorted({budget // 10, budget // 2, budget, suite_tasks.run_steps(env)})
         report(folder, budgets, _solved_return(env))
         print(f"wrote {folder / 'comparison.md'}, comparison.png and summary.json")
-    if any(args.output.glob("*/runs/seed_*/**/run.json")):
-        from sb3_tocla.zoo.suite_report import suite_report
-
-        suite_report(args.output)
-        print(f"wrote {args.output / 'benchmark.md'}, curves.png, wall_clock.png, aggregates.png and summary.json")
+    _suite_report(args.output)
     if failed:
         raise SystemExit(f"{failed} runs failed: see the <algo>.error.txt files in {args.output}/<env>/runs")
+
+
+def _suite_report(output: Path) -> None:
+    if any(output.glob("*/runs/seed_*/**/run.json")):
+        from sb3_tocla.zoo.suite_report import suite_report
+
+        suite_report(output)
+        print(f"wrote {output / 'benchmark.md'}, curves.png, wall_clock.png, aggregates.png and summary.json")
+
+
+def wall_clock_folder(output: Path, env: str, algo: str) -> Path:
+    """
+    The comparison folder of an SB3 algorithm's wall-clock runs on a task of the suite.
+
+    :param output: the suite's folder
+    :param env: the task
+    :param algo: the Zoo name of SB3's algorithm
+    :return: ``<output>/<env>/wall-clock/<algo>``
+    """
+    return output / env / "wall-clock" / algo
+
+
+def our_wall_time(folder: Path, env: str, steps: int) -> float:
+    """
+    The wall time SB3's algorithms get on a task: of our algorithms with the recipe that have finished
+    runs there, the longest median over seeds of the wall-clock seconds at ``steps`` (from their
+    Monitor files, evaluations included, as the report's curves against seconds).
+
+    :param folder: the task's comparison folder in the suite
+    :param env: the task
+    :param steps: the steps (the task's budget)
+    :return: the seconds, rounded up
+    :raises SystemExit: when none of ours has finished a run there
+    """
+    from sb3_tocla.zoo.suite_report import wall_time_at
+
+    medians = []
+    for algo in ALGORITHMS:
+        seconds = []
+        for seed_folder in folder.glob("runs/seed_*"):
+            run_folder = _run_folder(folder, int(seed_folder.name.split("_")[1]), algo)
+            if not (run_folder / "run.json").exists():
+                continue
+            _, lengths, times = _read_monitor(sorted(_zoo_log(run_folder, env).glob("*.monitor.csv"))[0])
+            seconds.append(float(wall_time_at(np.array([steps]), np.cumsum(lengths), times)[0]))
+        if seconds:
+            medians.append(float(np.median(seconds)))
+    if not medians:
+        raise SystemExit(f"no finished run of ours on {env} in {folder}: run the suite there first (without --wall-clock)")
+    return float(math.ceil(max(medians)))
+
+
+def _compare_wall_clock(parser: argparse.ArgumentParser, args: argparse.Namespace, envs: Sequence[str]) -> None:
+    # SB3's algorithms on the wall-clock tasks for the wall time of ours: one comparison folder per (task, algorithm)
+    algos = args.algos or list(suite_tasks.WALL_CLOCK_EVAL_FREQ)
+    wrong = [a for a in algos if a not in suite_tasks.WALL_CLOCK_EVAL_FREQ]
+    if wrong:
+        parser.error(
+            f"argument --algos: with --wall-clock, SB3's algorithms of the wall-clock runs "
+            f"({', '.join(suite_tasks.WALL_CLOCK_EVAL_FREQ)}), got {', '.join(wrong)}"
+        )
+    if any(h.startswith("callback:") for h in args.hyperparams or ()):
+        parser.error("argument --hyperparams: not callback with --wall-clock (its runs' callback stops them in time)")
+    tasks = [env for env in envs if env in suite_tasks.WALL_CLOCK_TASKS]
+    if not tasks:
+        parser.error(f"argument --envs: --wall-clock runs on {', '.join(suite_tasks.WALL_CLOCK_TASKS)}, none given")
+    failed = 0
+    if not args.report_only:
+        missing = [f"{env} of {a}" for env in tasks for a in algos if not _has_hyperparams(a, env)]
+        if missing:
+            parser.error(f"argument --algos: no hyper-parameters for {', '.join(missing)}")
+        jobs = []
+        for env in tasks:
+            seconds = None
+            for algo in algos:
+                folder = wall_clock_folder(args.output, env, algo)
+                if (folder / "comparison.json").exists():
+                    # resumed: the wall time recorded when these runs began, not today's median of ours
+                    settings = json.loads((folder / "comparison.json").read_text())
+                else:
+                    if seconds is None:
+                        seconds = our_wall_time(args.output / env, env, suite_tasks.SUITE[env])
+                    settings = {
+                        **_suite_settings(env),
+                        "steps": suite_tasks.SUITE[env],
+                        "eval_freq": suite_tasks.WALL_CLOCK_EVAL_FREQ[algo],
+                        "hyperparams": list(args.hyperparams or ()),
+                        "seconds": seconds,
+                    }
+                print(f"{env} {algo}: {settings['seconds']:g} s a run")
+                jobs += [Job(folder, settings, algo, seed) for seed in range(args.seeds)]
+        # seed by seed, as the suite
+        jobs.sort(key=lambda job: job.seed)
+        executor, client = dask_executor(args.dask_scheduler, parser)
+        try:
+            failed = run_jobs(jobs, workers=args.workers, executor=executor)
+        finally:
+            if client is not None:
+                client.close()
+    _suite_report(args.output)
+    if failed:
+        raise SystemExit(f"{failed} runs failed: see the <algo>.error.txt files in {args.output}/<env>/wall-clock")
 
 
 if __name__ == "__main__":

@@ -20,6 +20,8 @@ __all__ = [
     "SOLVED",
     "STREAM_AC_REFERENCE",
     "SUITE",
+    "WALL_CLOCK_EVAL_FREQ",
+    "WALL_CLOCK_TASKS",
     "eval_freq",
     "run_steps",
 ]
@@ -42,6 +44,13 @@ SUITE = MappingProxyType(
 #: the tasks whose runs go on past the budget, to these many steps (where stream AC(lambda)'s
 #: reference figures are, its step count unstated)
 LONG_RUNS = MappingProxyType({"Hopper-v5": 3_000_000, "Walker2d-v5": 3_000_000})
+
+#: the tasks where SB3's algorithms run for the wall time of our runs at the budget, on this machine
+#: (``comparison --suite --wall-clock``; their folders ``<output>/<env>/wall-clock/<algo>/``)
+WALL_CLOCK_TASKS = ("Hopper-v5", "HalfCheetah-v5")
+#: SB3's algorithms of those runs, with the steps between their evaluations (SAC's steps are slow,
+#: PPO's fast: some 20 evaluations each in the time of ours)
+WALL_CLOCK_EVAL_FREQ = MappingProxyType({"sac": 5_000, "ppo": 25_000})
 
 #: an evaluation every this fraction of the budget (10 deterministic episodes, as the Zoo's EvalCallback)
 EVAL_FRACTION = 0.05

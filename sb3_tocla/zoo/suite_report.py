@@ -24,7 +24,7 @@ import numpy as np
 from sb3_tocla.zoo import comparison
 from sb3_tocla.zoo import suite as suite_tasks
 
-__all__ = ["eval_at", "normalised", "suite_report", "t_interval", "wall_time_at"]
+__all__ = ["eval_at", "eval_within", "normalised", "suite_report", "t_interval", "wall_time_at"]
 
 #: the confidence of the curves' intervals and of the aggregates' bootstrap intervals
 CONFIDENCE = 0.95
@@ -86,6 +86,18 @@ def wall_time_at(steps: np.ndarray, monitor_steps: np.ndarray, monitor_times: np
     return np.interp(steps, np.concatenate([[0], monitor_steps]), np.concatenate([[0.0], monitor_times]))
 
 
+def eval_within(eval_wall_s: np.ndarray, eval_returns: np.ndarray, seconds: float) -> float:
+    """
+    The last evaluation a run made within a wall-clock budget (NaN if none).
+
+    :param eval_wall_s: the wall-clock seconds of each evaluation
+    :param eval_returns: the mean return of each evaluation
+    :param seconds: the budget
+    """
+    within = np.flatnonzero(np.asarray(eval_wall_s) <= seconds)
+    return float(eval_returns[within[-1]]) if within.size else math.nan
+
+
 def _runs(folder: Path, env: str, algo: str) -> list[dict[str, Any]]:
     # the finished runs of one algorithm on one task, seed by seed, with each evaluation's wall time
     runs = []
@@ -100,6 +112,7 @@ def _runs(folder: Path, env: str, algo: str) -> list[dict[str, Any]]:
         run["seed"] = seed
         run["steps_per_s"] = float(record["steps_per_s"])
         run["eval_wall_s"] = wall_time_at(run["eval_steps"], np.cumsum(lengths), times)
+        run["monitor_steps"], run["monitor_times"] = np.cumsum(lengths), times
         runs.append(run)
     return runs
 
@@ -144,6 +157,39 @@ def _task_table(env: str, runs: dict[str, list[dict[str, Any]]]) -> tuple[list[s
         published.append(f"stream AC(lambda)'s: {score:,.0f} ({version}, steps not stated)")
     if published:
         lines += ["", "Published figures, " + "; ".join(published) + "."]
+    return lines, figures
+
+
+def _wall_clock_runs(output: Path, env: str) -> tuple[dict[str, list[dict[str, Any]]], float]:
+    # the finished wall-clock runs of SB3's algorithms on a task (comparison --suite --wall-clock), and their seconds
+    runs, seconds = {}, 0.0
+    for algo in suite_tasks.WALL_CLOCK_EVAL_FREQ:
+        folder = comparison.wall_clock_folder(output, env, algo)
+        if (folder / "comparison.json").exists() and (algo_runs := _runs(folder, env, algo)):
+            runs[algo] = algo_runs
+            seconds = max(seconds, float(json.loads((folder / "comparison.json").read_text())["seconds"]))
+    return runs, seconds
+
+
+def _wall_clock_table(
+    ours: dict[str, list[dict[str, Any]]], sb3: dict[str, list[dict[str, Any]]], seconds: float
+) -> tuple[list[str], dict[str, Any]]:
+    # ours and SB3's at the wall time SB3's runs had: the last evaluation within it, the steps reached
+    header = ["algorithm", "seeds", f"evaluation within {seconds:,.0f} s", f"steps in {seconds:,.0f} s (median)",
+              "steps/s (median)"]  # fmt: skip
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    figures: dict[str, Any] = {"seconds": seconds}
+    for algo, algo_runs in {**ours, **sb3}.items():
+        returns = [eval_within(r["eval_wall_s"], r["eval_returns"], seconds) for r in algo_runs]
+        steps = [
+            float(np.interp(seconds, np.concatenate([[0.0], r["monitor_times"]]), np.concatenate([[0], r["monitor_steps"]])))
+            for r in algo_runs
+        ]
+        rates = [r["steps_per_s"] for r in algo_runs]
+        figures[algo] = {"seeds": [r["seed"] for r in algo_runs], "evaluation": returns, "steps": steps}
+        cells = [comparison._label(algo), str(len(algo_runs)), _cell(returns)]
+        cells += [f"{np.median(steps):,.0f}", f"{np.median(rates):,.0f}"]
+        lines.append("| " + " | ".join(cells) + " |")
     return lines, figures
 
 
@@ -203,12 +249,26 @@ def suite_report(output: Path, reps: int = 2000, seed: int = 0) -> dict[str, Any
     lines = ["# The continuous-control suite: results", ""]
     summary: dict[str, Any] = {"tasks": {}}
     all_runs: dict[str, dict[str, list[dict[str, Any]]]] = {}
+    wall_runs: dict[str, tuple[dict[str, list[dict[str, Any]]], float]] = {}
     for env in envs:
         runs = {a: r for a in comparison.ALGOS if (r := _runs(output / env, env, a))}
         all_runs[env] = runs
         table, figures = _task_table(env, runs)
         summary["tasks"][env] = figures
         lines += [f"## {env}", "", *table, ""]
+        sb3, seconds = _wall_clock_runs(output, env)
+        if sb3:
+            wall_runs[env] = (sb3, seconds)
+            table, figures = _wall_clock_table({a: r for a, r in runs.items() if a in comparison.ALGORITHMS}, sb3, seconds)
+            summary.setdefault("wall_clock", {})[env] = figures
+            lines += [
+                f"At equal wall-clock time: SB3's algorithms with the Zoo's hyper-parameters ran {seconds:,.0f} s a run "
+                "(the longest of our algorithms' median wall time at the budget), two runs at a time as ours; "
+                "the last evaluation within that time, and the steps reached.",
+                "",
+                *table,
+                "",
+            ]
     # the aggregates of our algorithms with the recipe, at each task's budget
     finals = {
         algo: {
@@ -242,7 +302,7 @@ def suite_report(output: Path, reps: int = 2000, seed: int = 0) -> dict[str, Any
     (output / "benchmark.md").write_text("\n".join(lines))
     (output / "summary.json").write_text(json.dumps(summary, indent=1, default=comparison._json_default) + "\n")
     _plot_curves(output / "curves.png", all_runs)
-    _plot_wall_clock(output / "wall_clock.png", all_runs)
+    _plot_wall_clock(output / "wall_clock.png", all_runs, wall_runs)
     if scores is not None:
         _plot_aggregates(output / "aggregates.png", scores, aggregates["metrics"], reps)
     return summary
@@ -286,17 +346,27 @@ def _plot_curves(path: Path, all_runs: dict[str, dict[str, list[dict[str, Any]]]
     plt.close(figure)
 
 
-def _plot_wall_clock(path: Path, all_runs: dict[str, dict[str, list[dict[str, Any]]]]) -> None:
-    # evaluation return against wall-clock seconds, on the tasks where SB3's algorithms ran too (else every task)
+def _plot_wall_clock(
+    path: Path,
+    all_runs: dict[str, dict[str, list[dict[str, Any]]]],
+    wall_runs: dict[str, tuple[dict[str, list[dict[str, Any]]], float]],
+) -> None:
+    # evaluation return against wall-clock seconds, each run a line: on the tasks where SB3's algorithms ran for
+    # our wall time (up to it, marked), else on every task
     plt = _pyplot()
-    envs = [env for env, runs in all_runs.items() if any(a in runs for a in ("sac", "ppo"))] or list(all_runs)
+    envs = list(wall_runs) or list(all_runs)
     figure, axes = plt.subplots(1, len(envs), figsize=(5.5 * len(envs), 4), squeeze=False)
     for axis, env in zip(axes.flat, envs, strict=True):
-        for algo, algo_runs in all_runs[env].items():
+        sb3, seconds = wall_runs.get(env, ({}, math.inf))
+        runs = {a: r for a, r in all_runs[env].items() if a in comparison.ALGORITHMS or not sb3}
+        for index, (algo, algo_runs) in enumerate({**runs, **sb3}.items()):
             for k, run in enumerate(algo_runs):
+                shown = run["eval_wall_s"] <= seconds * 1.05
                 label = f"{comparison._label(algo)} ({len(algo_runs)})" if k == 0 else None
-                axis.plot(run["eval_wall_s"], run["eval_returns"], _style(algo), color=f"C{list(all_runs[env]).index(algo)}",
+                axis.plot(run["eval_wall_s"][shown], run["eval_returns"][shown], _style(algo), color=f"C{index}",
                           label=label, alpha=0.8)  # fmt: skip
+        if sb3:
+            axis.axvline(seconds, color="grey", linewidth=0.8)
         axis.set_title(env)
         axis.set_xlabel("wall-clock seconds (one process, one thread)")
         axis.set_ylabel("evaluation return")
