@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
+from sb3_tocla.zoo import comparison
 from sb3_tocla.zoo import suite as suite_tasks
 from sb3_tocla.zoo.suite_report import eval_at, eval_within, normalised, suite_report, t_interval, wall_time_at
 
@@ -46,7 +47,7 @@ def test_eval_within_takes_the_last_evaluation_within_the_seconds():
 
 def _fake_run(folder, env, algo, seed, finals, steps_per_s=1000.0):
     # a finished run as the comparison records it: run.json, the Monitor file and evaluations.npz
-    run = folder / "runs" / f"seed_{seed}" / algo
+    run = comparison._run_folder(folder, seed, algo)
     log = run / f"{env}_1"
     log.mkdir(parents=True)
     budget = suite_tasks.SUITE[env]
@@ -66,6 +67,7 @@ def test_the_report_of_two_tasks(tmp_path):
         ("Pendulum-v1", "stream_ac"): [-200.0, -250.0],
         ("HalfCheetah-v5", "tocla"): [3000.0, 4000.0],
         ("HalfCheetah-v5", "stream_ac"): [2000.0, 1000.0],
+        ("Pendulum-v1", "tocla_paper"): [-1200.0],
     }
     for (env, algo), values in finals.items():
         for seed, final in enumerate(values):
@@ -91,6 +93,16 @@ def test_the_report_of_two_tasks(tmp_path):
     iqm = summary["aggregates"]["metrics"]["tocla"]["iqm"]
     assert iqm[0] == pytest.approx(np.mean(tocla[1:3])) and iqm[1] <= iqm[0] <= iqm[2]
     assert summary["aggregates"]["tasks"] == ["Pendulum-v1", "HalfCheetah-v5"]
+    # each algorithm's rows for its docs page: at 10%, 50%, 100%, the seeds solved, the paper's settings, the Zoo's
+    page = (tmp_path / "algorithms" / "tocla.md").read_text().splitlines()
+    assert (
+        page[2]
+        == f"| Pendulum-v1 (100k) | 2 | {cells([-400.0, -300.0])} | 0 of 2 (>= -200) | -1,200 | -172 (100k) / -157 (20k) |"
+    )
+    assert page[3] == f"| HalfCheetah-v5 (1M) | 2 | {cells([3000.0, 4000.0])} | - | - | 5,819 (1M) / 9,536 (1M) |"
+    assert not (tmp_path / "algorithms" / "tocla_paper.md").exists()
+    stream_ac = (tmp_path / "algorithms" / "stream_ac.md").read_text().splitlines()
+    assert "paper" not in stream_ac[0] and stream_ac[3].endswith(" | - | 5,819 (1M) / 9,536 (1M) |")
     for picture in ("curves.png", "wall_clock.png", "aggregates.png"):
         assert (tmp_path / picture).stat().st_size > 10_000
 

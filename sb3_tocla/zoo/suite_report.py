@@ -193,6 +193,42 @@ def _wall_clock_table(
     return lines, figures
 
 
+def _steps(steps: int) -> str:
+    # a budget in a table: 100k, 1M, 5M
+    return f"{steps // 1_000_000}M" if steps % 1_000_000 == 0 else f"{steps // 1000:,}k"
+
+
+def _algorithm_table(algo: str, summary: dict[str, Any]) -> list[str]:
+    # one algorithm of ours across the tasks: its evaluations, the seeds that solved, its row with the paper's
+    # settings, and the RL Zoo's published PPO and SAC
+    # (the paper's settings: of the paper's four only)
+    paper_settings = f"{algo}_paper" in comparison.PAPER_VARIANTS
+    header = ["task (budget)", "seeds", "evaluation at 10%", "at 50%", "at the budget", "seeds solved",
+              *(["with the paper's settings"] if paper_settings else []), "RL Zoo PPO / SAC (published)"]  # fmt: skip
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for env, figures in summary["tasks"].items():
+        if algo not in figures:
+            continue
+        budget = suite_tasks.SUITE[env]
+        evaluation = figures[algo]["evaluation"]
+        finals = evaluation[budget]
+        solved = (
+            f"{sum(v >= suite_tasks.SOLVED[env] for v in finals)} of {len(finals)} (>= {suite_tasks.SOLVED[env]:,.0f})"
+            if env in suite_tasks.SOLVED
+            else "-"
+        )
+        paper = figures.get(f"{algo}_paper")
+        zoo = suite_tasks.PUBLISHED.get(env, {})
+        published = " / ".join(f"{zoo[a][0]:,.0f} ({_steps(zoo[a][2])})" if a in zoo else "-" for a in ("ppo", "sac"))
+        cells = [f"{env} ({_steps(budget)})", str(len(finals)), _cell(evaluation[budget // 10]),
+                 _cell(evaluation[budget // 2]), _cell(finals), solved]  # fmt: skip
+        if paper_settings:
+            cells.append(_cell(paper["evaluation"][budget]) if paper else "-")
+        cells.append(published)
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
 def _aggregates(
     finals: dict[str, dict[str, list[float]]], envs: list[str], reps: int, seed: int
 ) -> tuple[dict[str, Any], dict[str, np.ndarray] | None, list[str]]:
@@ -300,6 +336,11 @@ def suite_report(output: Path, reps: int = 2000, seed: int = 0) -> dict[str, Any
             lines.append(f"| {comparison._label(algo)} | " + " | ".join(cells) + " |")
         lines.append("")
     (output / "benchmark.md").write_text("\n".join(lines))
+    # each of our algorithms' rows, for its docs page
+    (output / "algorithms").mkdir(exist_ok=True)
+    for algo in comparison.ALGORITHMS:
+        if any(algo in summary["tasks"][env] for env in envs):
+            (output / "algorithms" / f"{algo}.md").write_text("\n".join(_algorithm_table(algo, summary)) + "\n")
     (output / "summary.json").write_text(json.dumps(summary, indent=1, default=comparison._json_default) + "\n")
     _plot_curves(output / "curves.png", all_runs)
     _plot_wall_clock(output / "wall_clock.png", all_runs, wall_runs)
