@@ -262,7 +262,7 @@ def test_comparison_runs_reports_and_resumes(tmp_path, capsys):
 @pytest.mark.slow
 def test_the_suite_runs_each_task_in_its_folder_and_reports(tmp_path, capsys, monkeypatch):
     # the suite's settings, at a smoke budget: two tasks, our StreamAC and TOCLA with the paper's settings
-    def tiny(env):
+    def tiny(env, budget_only=False):
         return {"env": env, "steps": 600, "eval_freq": 300, "eval_episodes": 1}
 
     monkeypatch.setattr(comparison, "_suite_settings", tiny)
@@ -296,7 +296,9 @@ def test_the_suite_runs_each_task_in_its_folder_and_reports(tmp_path, capsys, mo
 def test_sb3s_wall_clock_runs_get_the_wall_time_of_ours(tmp_path, capsys, monkeypatch):
     # a smoke suite of one task, our TOCLA on it, then SAC for the wall time TOCLA took to the budget
     monkeypatch.setattr(
-        comparison, "_suite_settings", lambda env: {"env": env, "steps": 600, "eval_freq": 300, "eval_episodes": 1}
+        comparison,
+        "_suite_settings",
+        lambda env, budget_only=False: {"env": env, "steps": 600, "eval_freq": 300, "eval_episodes": 1},
     )
     monkeypatch.setattr(suite_tasks, "SUITE", {"Pendulum-v1": 600})
     monkeypatch.setattr(suite_tasks, "WALL_CLOCK_TASKS", ("Pendulum-v1",))
@@ -345,10 +347,23 @@ def test_sb3s_wall_clock_runs_get_the_wall_time_of_ours(tmp_path, capsys, monkey
         assert exit_info.value.code == 2 and message in capsys.readouterr().err
 
 
-def test_wall_clock_is_a_suite_option(tmp_path, capsys):
+@pytest.mark.parametrize("option", ["--wall-clock", "--no-long-runs"])
+def test_suite_options_need_the_suite(tmp_path, capsys, option):
     with pytest.raises(SystemExit) as exit_info:
-        comparison.main(["--output", str(tmp_path), "--wall-clock"])
-    assert exit_info.value.code == 2 and "argument --wall-clock: only with --suite" in capsys.readouterr().err
+        comparison.main(["--output", str(tmp_path), option])
+    assert exit_info.value.code == 2 and f"argument {option}: only with --suite" in capsys.readouterr().err
+
+
+def test_no_long_runs_ends_every_run_at_its_budget(tmp_path, monkeypatch):
+    jobs = []
+    monkeypatch.setattr(comparison, "run_jobs", lambda queued, **kwargs: jobs.extend(queued) or 0)
+    output = tmp_path / "suite"
+    comparison.main(["--suite", "--envs", "Hopper-v5", "Pendulum-v1", "--algos", "tocla", "--seeds", "1", "--output",
+                     str(output), "--no-long-runs"])  # fmt: skip
+    assert {job.settings["env"]: job.settings["steps"] for job in jobs} == {"Hopper-v5": 1_000_000, "Pendulum-v1": 100_000}
+    jobs.clear()
+    comparison.main(["--suite", "--envs", "Hopper-v5", "--algos", "tocla", "--seeds", "1", "--output", str(tmp_path / "long")])
+    assert [job.settings["steps"] for job in jobs] == [3_000_000]
 
 
 @pytest.mark.slow

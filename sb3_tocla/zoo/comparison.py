@@ -541,6 +541,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--envs", nargs="+", choices=list(suite_tasks.SUITE), metavar="ENV", help="with --suite: these of its tasks only"
     )
     parser.add_argument(
+        "--no-long-runs",
+        action="store_true",
+        help="with --suite: every run ends at its task's budget ("
+        + ", ".join(f"{env} at {suite_tasks.SUITE[env]:,}, not {steps:,}" for env, steps in suite_tasks.LONG_RUNS.items())
+        + ")",
+    )
+    parser.add_argument(
         "--wall-clock",
         action="store_true",
         help="with --suite: SB3's algorithms on "
@@ -597,8 +604,9 @@ def _compare(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     twice = sorted({a for a in args.algos or () if args.algos.count(a) > 1})
     if twice:
         parser.error(f"argument --algos: each algorithm once, got {', '.join(twice)} more than once")
-    if args.wall_clock and not args.suite:
-        parser.error("argument --wall-clock: only with --suite")
+    for name in ("wall_clock", "no_long_runs"):
+        if getattr(args, name) and not args.suite:
+            parser.error(f"argument --{name.replace('_', '-')}: only with --suite")
     if args.suite:
         _compare_suite(parser, args)
         return
@@ -642,11 +650,11 @@ def _compare(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
         raise SystemExit(f"{failed} runs failed: see the <algo>.error.txt files in {args.output / 'runs'}")
 
 
-def _suite_settings(env: str) -> dict[str, Any]:
-    # the comparison settings of a task of the suite
+def _suite_settings(env: str, budget_only: bool = False) -> dict[str, Any]:
+    # the comparison settings of a task of the suite: to its long run's steps, or with budget_only to its budget
     return {
         "env": env,
-        "steps": suite_tasks.run_steps(env),
+        "steps": suite_tasks.SUITE[env] if budget_only else suite_tasks.run_steps(env),
         "eval_freq": suite_tasks.eval_freq(env),
         "eval_episodes": suite_tasks.EVAL_EPISODES,
     }
@@ -676,7 +684,7 @@ def _compare_suite(parser: argparse.ArgumentParser, args: argparse.Namespace) ->
             parser.error(f"argument --algos: no hyper-parameters for {', '.join(missing)}")
         overrides = {"hyperparams": list(args.hyperparams)} if args.hyperparams else {}
         jobs = [
-            Job(args.output / env, {**_suite_settings(env), **overrides}, algo, seed)
+            Job(args.output / env, {**_suite_settings(env, args.no_long_runs), **overrides}, algo, seed)
             for seed in range(args.seeds)
             for env in envs
             for algo in args.algos
@@ -694,7 +702,8 @@ def _compare_suite(parser: argparse.ArgumentParser, args: argparse.Namespace) ->
         if not any(folder.glob("runs/seed_*/*/run.json")):
             continue
         budget = suite_tasks.SUITE[env]
-        budgets = sorted({budget // 10, budget // 2, budget, suite_tasks.run_steps(env)})
+        steps = json.loads((folder / "comparison.json").read_text())["steps"]
+        budgets = sorted({budget // 10, budget // 2, budget, steps})
         report(folder, budgets, _solved_return(env))
         print(f"wrote {folder / 'comparison.md'}, comparison.png and summary.json")
     _suite_report(args.output)

@@ -130,7 +130,8 @@ def _task_table(env: str, runs: dict[str, list[dict[str, Any]]]) -> tuple[list[s
     # the task's table (markdown lines) and its figures
     budget = suite_tasks.SUITE[env]
     budgets = [budget // 10, budget // 2, budget]
-    if suite_tasks.run_steps(env) > budget:
+    if max(int(r["eval_steps"][-1]) for algo_runs in runs.values() for r in algo_runs) > budget:
+        # the long runs' column, where they went past the budget
         budgets.append(suite_tasks.run_steps(env))
     header = ["algorithm", "seeds", *[f"evaluation at {b:,}" for b in budgets], "steps/s (median)", "wall time per run (s)"]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
