@@ -544,7 +544,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-long-runs",
         action="store_true",
         help="with --suite: every run ends at its task's budget ("
-        + ", ".join(f"{env} at {suite_tasks.SUITE[env]:,}, not {steps:,}" for env, steps in suite_tasks.LONG_RUNS.items())
+        + ", ".join(f"{env} not at {steps:,}" for env, steps in suite_tasks.LONG_RUNS.items())
         + ")",
     )
     parser.add_argument(
