@@ -113,14 +113,15 @@ def test_the_report_needs_a_finished_run(tmp_path):
 
 
 def _fake_wall_clock_run(folder, env, algo, seed, seconds, steps_per_s):
-    # an SB3 run stopped by the clock: 6 episodes of 5,000 steps, one every 5 s, an evaluation at each end
+    # an SB3 run stopped by its clock: 6 episodes of 5,000 steps, one every 5 s from 1 s on (its clock starts
+    # with training, after its Monitor's), an evaluation at each end
     run = folder / "runs" / f"seed_{seed}" / algo
     log = run / f"{env}_1"
     log.mkdir(parents=True)
     evals = np.arange(1, 7) * 5_000
     results = (np.arange(1, 7) * 100.0 + seed)[:, None].repeat(2, axis=1)
     np.savez(log / "evaluations.npz", timesteps=evals, results=results, ep_lengths=np.ones_like(results))
-    rows = "".join(f"-1.0,5000,{(k + 1) * 5.0}\n" for k in range(6))
+    rows = "".join(f"-1.0,5000,{(k + 1) * 5.0 + 1.0}\n" for k in range(6))
     (log / "0.monitor.csv").write_text('#{"t_start": 0, "env_id": "x"}\nr,l,t\n' + rows)
     record = {"algo": algo, "seed": seed, "env": env, "steps": 1_000_000, "seconds": seconds, "steps_run": 30_000}
     (run / "run.json").write_text(json.dumps({**record, "wall_time_s": 31.0, "steps_per_s": steps_per_s}))
@@ -139,7 +140,8 @@ def test_the_report_sets_sb3s_wall_clock_runs_beside_ours_at_their_seconds(tmp_p
     # in 30 s ours reached 750,000 steps, its 15th evaluation (at 2 s an evaluation) the last within them
     within = [np.linspace(v / 2, v, 20)[14] for v in (3000.0, 4000.0)]
     assert f"| TOCLA | 2 | {np.mean(within):,.0f} ± {np.std(within):,.0f} | 750,000 | 1,000 |" in report
-    # SAC's last evaluations (600 and 601) and its steps, from the Monitor
+    # SAC's last evaluations (600 and 601, the last at 31 s on its Monitor's clock, made within its own 30 s) and its
+    # steps, from the Monitor
     assert "| SAC | 2 | 600 ± 0 | 30,000 | 900 |" in report
     figures = summary["wall_clock"][env]
     assert figures["seconds"] == 30.0 and figures["sac"]["evaluation"] == [600.0, 601.0]

@@ -300,7 +300,8 @@ def test_sb3s_wall_clock_runs_get_the_wall_time_of_ours(tmp_path, capsys, monkey
         "_suite_settings",
         lambda env, budget_only=False: {"env": env, "steps": 600, "eval_freq": 300, "eval_episodes": 1},
     )
-    monkeypatch.setattr(suite_tasks, "SUITE", {"Pendulum-v1": 600})
+    # (the wall-clock runs' budget of steps: more than SAC makes in the seconds of ours)
+    monkeypatch.setattr(suite_tasks, "SUITE", {"Pendulum-v1": 100_000})
     monkeypatch.setattr(suite_tasks, "WALL_CLOCK_TASKS", ("Pendulum-v1",))
     monkeypatch.setattr(suite_tasks, "WALL_CLOCK_EVAL_FREQ", {"sac": 200, "ppo": 200})
     output = tmp_path / "suite"
@@ -311,12 +312,12 @@ def test_sb3s_wall_clock_runs_get_the_wall_time_of_ours(tmp_path, capsys, monkey
     comparison.main([*base, "--algos", "tocla"])
     ours = output / "Pendulum-v1" / "runs" / "seed_0" / "tocla" / "Pendulum-v1_1"
     rows = (ours / "0.monitor.csv").read_text().splitlines()[2:]
-    assert len(rows) == 3  # 3 episodes of 200 steps: the budget's wall time is the third's end
+    assert len(rows) == 3  # 3 episodes of 200 steps: the wall time at the budget (past its end) is the third's
     seconds = math.ceil(float(rows[-1].split(",")[2]))
     comparison.main(wall_clock)
     folder = output / "Pendulum-v1" / "wall-clock" / "sac"
     settings = json.loads((folder / "comparison.json").read_text())
-    assert settings == {"env": "Pendulum-v1", "steps": 600, "eval_freq": 200, "eval_episodes": 1, "hyperparams": [],
+    assert settings == {"env": "Pendulum-v1", "steps": 100_000, "eval_freq": 200, "eval_episodes": 1, "hyperparams": [],
                         "seconds": seconds}  # fmt: skip
     record = json.loads((folder / "runs" / "seed_0" / "sac" / "run.json").read_text())
     stop = "sb3_tocla.zoo.callbacks.StopTrainingAfter"
@@ -324,14 +325,22 @@ def test_sb3s_wall_clock_runs_get_the_wall_time_of_ours(tmp_path, capsys, monkey
     # its steps: those of its finished episodes (the clock may have stopped it before the budget)
     lengths = [int(row.split(",")[1]) for row in (folder / "runs" / "seed_0" / "sac" / "Pendulum-v1_1" / "0.monitor.csv")
                .read_text().splitlines()[2:]]  # fmt: skip
-    assert 0 < record["steps_run"] == sum(lengths) <= 600
+    assert record["steps_run"] == sum(lengths) < 100_000
+    assert f"StopTrainingAfter: {seconds:g} s reached" in (folder / "runs" / "seed_0" / "sac.log").read_text()
     assert record["steps_per_s"] == pytest.approx(record["steps_run"] / record["wall_time_s"])
     report = (output / "benchmark.md").read_text()
     assert f"ran {seconds:,} s a run" in report and "| SAC | 1 |" in report and "| TOCLA | 1 |" in report
     # resumed with its recorded seconds; a wrong algorithm or task is refused by name
     capsys.readouterr()
     comparison.main(wall_clock)
-    assert f"Pendulum-v1 sac: {seconds:g} s a run" in capsys.readouterr().out
+    assert f"Pendulum-v1: {seconds:g} s a run (recorded)" in capsys.readouterr().out
+    # other settings on resume are refused; another algorithm of the task gets the same seconds
+    with pytest.raises(SystemExit, match=r"hyperparams=\[\] \(asked \['gamma:0.9'\]\)"):
+        comparison.main([*wall_clock, "--hyperparams", "gamma:0.9"])
+    jobs = []
+    monkeypatch.setattr(comparison, "run_jobs", lambda queued, **kwargs: jobs.extend(queued) or 0)
+    comparison.main([*base, "--wall-clock", "--algos", "ppo"])
+    assert [(job.algo, job.settings["seconds"], job.settings["eval_freq"]) for job in jobs] == [("ppo", seconds, 200)]
     for extra, message in [
         (
             ["--algos", "tocla"],

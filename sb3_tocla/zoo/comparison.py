@@ -247,7 +247,9 @@ def run_all(
     :param output: the comparison's folder
     :param algos: the Zoo names of the algorithms
     :param seeds: the seeds
-    :param settings: ``env``, ``steps``, ``eval_freq`` and ``eval_episodes``, shared by every run
+    :param settings: ``env``, ``steps``, ``eval_freq`` and ``eval_episodes``, shared by every run; optional
+        ``hyperparams`` (the Zoo's ``--hyperparams`` entries) and ``seconds`` (a wall-clock budget: a run ends at
+        the steps or the seconds, whichever comes first)
     :param workers: runs at a time, >= 1
     :param verbose: 0 silent, 1 one line per finished run
     :param executor: run on it instead (a Dask cluster's, as :func:`run_jobs`)
@@ -544,7 +546,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-long-runs",
         action="store_true",
         help="with --suite: every run ends at its task's budget ("
-        + ", ".join(f"{env} not at {steps:,}" for env, steps in suite_tasks.LONG_RUNS.items())
+        + ", ".join(f"{env} not to {steps:,}" for env, steps in suite_tasks.LONG_RUNS.items())
         + ")",
     )
     parser.add_argument(
@@ -675,6 +677,8 @@ def _compare_suite(parser: argparse.ArgumentParser, args: argparse.Namespace) ->
         parser.error(f"argument --suite: not with {', '.join(given)}: the suite sets them for each task")
     envs = args.envs or list(suite_tasks.SUITE)
     if args.wall_clock:
+        if args.no_long_runs:
+            parser.error("argument --no-long-runs: not with --wall-clock (whose runs end at the budget or the seconds)")
         _compare_wall_clock(parser, args, envs)
         return
     args.algos = args.algos or list(ALGORITHMS)
@@ -752,12 +756,17 @@ def our_wall_time(folder: Path, env: str, steps: int) -> float:
             run_folder = _run_folder(folder, int(seed_folder.name.split("_")[1]), algo)
             if not (run_folder / "run.json").exists():
                 continue
-            _, lengths, times = _read_monitor(sorted(_zoo_log(run_folder, env).glob("*.monitor.csv"))[0])
+            monitors = sorted(_zoo_log(run_folder, env).glob("*.monitor.csv"))
+            if not monitors:
+                continue
+            _, lengths, times = _read_monitor(monitors[0])
             seconds.append(float(wall_time_at(np.array([steps]), np.cumsum(lengths), times)[0]))
         if seconds:
             medians.append(float(np.median(seconds)))
     if not medians:
         raise SystemExit(f"no finished run of ours on {env} in {folder}: run the suite there first (without --wall-clock)")
+    if max(medians) <= 0:
+        raise SystemExit(f"the finished runs of ours on {env} in {folder} record no wall time (empty Monitor files)")
     return float(math.ceil(max(medians)))
 
 
@@ -782,24 +791,24 @@ def _compare_wall_clock(parser: argparse.ArgumentParser, args: argparse.Namespac
             parser.error(f"argument --algos: no hyper-parameters for {', '.join(missing)}")
         jobs = []
         for env in tasks:
-            seconds = None
+            # the wall time recorded when the task's first wall-clock runs began (kept on resume, and the same for
+            # every algorithm of the task), else the wall time of ours now
+            recorded = [
+                json.loads(path.read_text())["seconds"]
+                for a in suite_tasks.WALL_CLOCK_EVAL_FREQ
+                if (path := wall_clock_folder(args.output, env, a) / "comparison.json").exists()
+            ]
+            seconds = recorded[0] if recorded else our_wall_time(args.output / env, env, suite_tasks.SUITE[env])
+            print(f"{env}: {seconds:g} s a run" + (" (recorded)" if recorded else ""))
             for algo in algos:
-                folder = wall_clock_folder(args.output, env, algo)
-                if (folder / "comparison.json").exists():
-                    # resumed: the wall time recorded when these runs began, not today's median of ours
-                    settings = json.loads((folder / "comparison.json").read_text())
-                else:
-                    if seconds is None:
-                        seconds = our_wall_time(args.output / env, env, suite_tasks.SUITE[env])
-                    settings = {
-                        **_suite_settings(env),
-                        "steps": suite_tasks.SUITE[env],
-                        "eval_freq": suite_tasks.WALL_CLOCK_EVAL_FREQ[algo],
-                        "hyperparams": list(args.hyperparams or ()),
-                        "seconds": seconds,
-                    }
-                print(f"{env} {algo}: {settings['seconds']:g} s a run")
-                jobs += [Job(folder, settings, algo, seed) for seed in range(args.seeds)]
+                settings = {
+                    **_suite_settings(env),
+                    "steps": suite_tasks.SUITE[env],
+                    "eval_freq": suite_tasks.WALL_CLOCK_EVAL_FREQ[algo],
+                    "hyperparams": list(args.hyperparams or ()),
+                    "seconds": seconds,
+                }
+                jobs += [Job(wall_clock_folder(args.output, env, algo), settings, algo, seed) for seed in range(args.seeds)]
         # seed by seed, as the suite
         jobs.sort(key=lambda job: job.seed)
         executor, client = dask_executor(args.dask_scheduler, parser)

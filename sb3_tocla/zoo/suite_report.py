@@ -103,12 +103,18 @@ def _runs(folder: Path, env: str, algo: str) -> list[dict[str, Any]]:
     runs = []
     for seed_folder in sorted(folder.glob("runs/seed_*"), key=lambda p: int(p.name.split("_")[1])):
         seed = int(seed_folder.name.split("_")[1])
-        run = comparison.load_run(folder, seed, algo, env)
-        if run is None:
+        run_folder = comparison._run_folder(folder, seed, algo)
+        if not (run_folder / "run.json").exists():
             continue
-        record = json.loads((comparison._run_folder(folder, seed, algo) / "run.json").read_text())
-        monitor = sorted(comparison._zoo_log(comparison._run_folder(folder, seed, algo), env).glob("*.monitor.csv"))[0]
-        _, lengths, times = comparison._read_monitor(monitor)
+        log = comparison._zoo_log(run_folder, env)
+        monitors = sorted(log.glob("*.monitor.csv"))
+        if not monitors or not (log / "evaluations.npz").exists():
+            # a run stopped (by a wall-clock budget) before its first evaluation, or a folder not the Zoo's
+            warnings.warn(f"{run_folder} has no evaluation or no Monitor file: left out of the report", stacklevel=2)
+            continue
+        run = comparison.load_run(folder, seed, algo, env)
+        record = json.loads((run_folder / "run.json").read_text())
+        _, lengths, times = comparison._read_monitor(monitors[0])
         run["seed"] = seed
         run["steps_per_s"] = float(record["steps_per_s"])
         run["eval_wall_s"] = wall_time_at(run["eval_steps"], np.cumsum(lengths), times)
@@ -130,7 +136,8 @@ def _task_table(env: str, runs: dict[str, list[dict[str, Any]]]) -> tuple[list[s
     # the task's table (markdown lines) and its figures
     budget = suite_tasks.SUITE[env]
     budgets = [budget // 10, budget // 2, budget]
-    if max(int(r["eval_steps"][-1]) for algo_runs in runs.values() for r in algo_runs) > budget:
+    longest = max(int(r["eval_steps"][-1]) for algo_runs in runs.values() for r in algo_runs)
+    if suite_tasks.run_steps(env) > budget and longest > budget:
         # the long runs' column, where they went past the budget
         budgets.append(suite_tasks.run_steps(env))
     header = ["algorithm", "seeds", *[f"evaluation at {b:,}" for b in budgets], "steps/s (median)", "wall time per run (s)"]
@@ -175,15 +182,18 @@ def _wall_clock_runs(output: Path, env: str) -> tuple[dict[str, list[dict[str, A
 def _wall_clock_table(
     ours: dict[str, list[dict[str, Any]]], sb3: dict[str, list[dict[str, Any]]], seconds: float
 ) -> tuple[list[str], dict[str, Any]]:
-    # ours and SB3's at the wall time SB3's runs had: the last evaluation within it, the steps reached
+    # ours and SB3's at the wall time SB3's runs had: the last evaluation within it, the steps reached. SB3's runs
+    # were stopped by their clock, which starts with training, a few seconds after their Monitor's: each of their
+    # evaluations was made within their seconds, and their last one counts
     header = ["algorithm", "seeds", f"evaluation within {seconds:,.0f} s", f"steps in {seconds:,.0f} s (median)",
               "steps/s (median)"]  # fmt: skip
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     figures: dict[str, Any] = {"seconds": seconds}
     for algo, algo_runs in {**ours, **sb3}.items():
-        returns = [eval_within(r["eval_wall_s"], r["eval_returns"], seconds) for r in algo_runs]
+        cutoff = math.inf if algo in sb3 else seconds
+        returns = [eval_within(r["eval_wall_s"], r["eval_returns"], cutoff) for r in algo_runs]
         steps = [
-            float(np.interp(seconds, np.concatenate([[0.0], r["monitor_times"]]), np.concatenate([[0], r["monitor_steps"]])))
+            float(np.interp(cutoff, np.concatenate([[0.0], r["monitor_times"]]), np.concatenate([[0], r["monitor_steps"]])))
             for r in algo_runs
         ]
         rates = [r["steps_per_s"] for r in algo_runs]
@@ -300,7 +310,7 @@ def suite_report(output: Path, reps: int = 2000, seed: int = 0) -> dict[str, Any
             summary.setdefault("wall_clock", {})[env] = figures
             lines += [
                 f"At equal wall-clock time: SB3's algorithms with the Zoo's hyper-parameters ran {seconds:,.0f} s a run "
-                "(the longest of our algorithms' median wall time at the budget), two runs at a time as ours; "
+                "(the longest of our algorithms' median wall time at the budget); "
                 "the last evaluation within that time, and the steps reached.",
                 "",
                 *table,
@@ -340,8 +350,11 @@ def suite_report(output: Path, reps: int = 2000, seed: int = 0) -> dict[str, Any
     # each of our algorithms' rows, for its docs page
     (output / "algorithms").mkdir(exist_ok=True)
     for algo in comparison.ALGORITHMS:
+        page = output / "algorithms" / f"{algo}.md"
         if any(algo in summary["tasks"][env] for env in envs):
-            (output / "algorithms" / f"{algo}.md").write_text("\n".join(_algorithm_table(algo, summary)) + "\n")
+            page.write_text("\n".join(_algorithm_table(algo, summary)) + "\n")
+        else:
+            page.unlink(missing_ok=True)
     (output / "summary.json").write_text(json.dumps(summary, indent=1, default=comparison._json_default) + "\n")
     _plot_curves(output / "curves.png", all_runs)
     _plot_wall_clock(output / "wall_clock.png", all_runs, wall_runs)
