@@ -332,11 +332,12 @@ def suite_report(output: Path, reps: int = 2000, seed: int = 0) -> dict[str, Any
     aggregates, scores, _ = _aggregates(finals, complete, reps, seed) if complete else ({}, None, [])
     summary["aggregates"] = aggregates
     if aggregates:
+        seeds = f"{aggregates['seeds']} seed" + ("s" if aggregates["seeds"] != 1 else "")
         lines += [
             "## Aggregates",
             "",
             f"Normalised final evaluation returns (0: random actions, 1: the solved return, else SAC's published figure) "
-            f"on {len(complete)} tasks ({', '.join(complete)}), {aggregates['seeds']} seeds each; "
+            f"on {len(complete)} tasks ({', '.join(complete)}), {seeds} each; "
             f"{int(CONFIDENCE * 100)}% stratified-bootstrap intervals ({reps} replications, rliable).",
             "",
             "| algorithm | IQM | mean | median | optimality gap |",
