@@ -46,7 +46,7 @@ import subprocess
 import sys
 import time
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import Executor, Future, ThreadPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -640,16 +640,27 @@ def _compare(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
                 f"argument --env: no hyper-parameters for {args.env} of {', '.join(missing)} "
                 f"(in {', '.join(str(_hyperparams_path(a, args.env)) for a in missing)})"
             )
-        executor, client = dask_executor(args.dask_scheduler, parser)
-        try:
-            failed = run_all(args.output, args.algos, range(args.seeds), settings, workers=args.workers, executor=executor)
-        finally:
-            if client is not None:
-                client.close()
+        failed = _on_executor(
+            parser,
+            args,
+            lambda executor: run_all(
+                args.output, args.algos, range(args.seeds), settings, workers=args.workers, executor=executor
+            ),
+        )
     report(args.output, args.budgets, args.solved_return)
     print(f"wrote {args.output / 'comparison.md'}, comparison.png and summary.json")
     if failed:
         raise SystemExit(f"{failed} runs failed: see the <algo>.error.txt files in {args.output / 'runs'}")
+
+
+def _on_executor(parser: argparse.ArgumentParser, args: argparse.Namespace, work: Callable[[Executor | None], int]) -> int:
+    # the runs on the Dask cluster of --dask-scheduler (its client closed after them), or on local processes (None)
+    executor, client = dask_executor(args.dask_scheduler, parser)
+    try:
+        return work(executor)
+    finally:
+        if client is not None:
+            client.close()
 
 
 def _suite_settings(env: str, budget_only: bool = False) -> dict[str, Any]:
@@ -693,12 +704,7 @@ def _compare_suite(parser: argparse.ArgumentParser, args: argparse.Namespace) ->
             for env in envs
             for algo in args.algos
         ]
-        executor, client = dask_executor(args.dask_scheduler, parser)
-        try:
-            failed = run_jobs(jobs, workers=args.workers, executor=executor)
-        finally:
-            if client is not None:
-                client.close()
+        failed = _on_executor(parser, args, lambda executor: run_jobs(jobs, workers=args.workers, executor=executor))
     else:
         failed = 0
     for env in envs:
@@ -811,12 +817,7 @@ def _compare_wall_clock(parser: argparse.ArgumentParser, args: argparse.Namespac
                 jobs += [Job(wall_clock_folder(args.output, env, algo), settings, algo, seed) for seed in range(args.seeds)]
         # seed by seed, as the suite
         jobs.sort(key=lambda job: job.seed)
-        executor, client = dask_executor(args.dask_scheduler, parser)
-        try:
-            failed = run_jobs(jobs, workers=args.workers, executor=executor)
-        finally:
-            if client is not None:
-                client.close()
+        failed = _on_executor(parser, args, lambda executor: run_jobs(jobs, workers=args.workers, executor=executor))
     _suite_report(args.output)
     if failed:
         raise SystemExit(f"{failed} runs failed: see the <algo>.error.txt files in {args.output}/<env>/wall-clock")
