@@ -306,7 +306,9 @@ def test_sb3s_wall_clock_runs_get_the_wall_time_of_ours(tmp_path, capsys, monkey
     monkeypatch.setattr(suite_tasks, "WALL_CLOCK_EVAL_FREQ", {"sac": 200, "ppo": 200})
     output = tmp_path / "suite"
     base = ["--suite", "--seeds", "1", "--output", str(output)]
-    wall_clock = [*base, "--wall-clock", "--algos", "sac"]
+    # SAC acts at random for its first 1,000 steps: its first episode and evaluation (at 200) come within the
+    # seconds of ours however loaded the machine (its updates, from step 100 by default, take ~10 ms each)
+    wall_clock = [*base, "--wall-clock", "--algos", "sac", "--hyperparams", "learning_starts:1000"]
     with pytest.raises(SystemExit, match="no finished run of ours on Pendulum-v1"):
         comparison.main(wall_clock)
     comparison.main([*base, "--algos", "tocla"])
@@ -317,8 +319,8 @@ def test_sb3s_wall_clock_runs_get_the_wall_time_of_ours(tmp_path, capsys, monkey
     comparison.main(wall_clock)
     folder = output / "Pendulum-v1" / "wall-clock" / "sac"
     settings = json.loads((folder / "comparison.json").read_text())
-    assert settings == {"env": "Pendulum-v1", "steps": 100_000, "eval_freq": 200, "eval_episodes": 1, "hyperparams": [],
-                        "seconds": seconds}  # fmt: skip
+    assert settings == {"env": "Pendulum-v1", "steps": 100_000, "eval_freq": 200, "eval_episodes": 1,
+                        "hyperparams": ["learning_starts:1000"], "seconds": seconds}  # fmt: skip
     record = json.loads((folder / "runs" / "seed_0" / "sac" / "run.json").read_text())
     stop = "sb3_tocla.zoo.callbacks.StopTrainingAfter"
     assert any(stop in part and f"'seconds': {seconds}" in part for part in record["command"])
@@ -335,7 +337,7 @@ def test_sb3s_wall_clock_runs_get_the_wall_time_of_ours(tmp_path, capsys, monkey
     comparison.main(wall_clock)
     assert f"Pendulum-v1: {seconds:g} s a run (recorded)" in capsys.readouterr().out
     # other settings on resume are refused; another algorithm of the task gets the same seconds
-    with pytest.raises(SystemExit, match=r"hyperparams=\[\] \(asked \['gamma:0.9'\]\)"):
+    with pytest.raises(SystemExit, match=r"hyperparams=\['learning_starts:1000'\] \(asked \['gamma:0.9'\]\)"):
         comparison.main([*wall_clock, "--hyperparams", "gamma:0.9"])
     jobs = []
     monkeypatch.setattr(comparison, "run_jobs", lambda queued, **kwargs: jobs.extend(queued) or 0)
