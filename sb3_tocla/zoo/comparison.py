@@ -753,20 +753,12 @@ def our_wall_time(folder: Path, env: str, steps: int) -> float:
     :return: the seconds, rounded up
     :raises SystemExit: when none of ours has finished a run there
     """
-    from sb3_tocla.zoo.suite_report import wall_time_at
+    from sb3_tocla.zoo.suite_report import _runs, wall_time_at
 
     medians = []
     for algo in ALGORITHMS:
-        seconds = []
-        for seed_folder in folder.glob("runs/seed_*"):
-            run_folder = _run_folder(folder, int(seed_folder.name.split("_")[1]), algo)
-            if not (run_folder / "run.json").exists():
-                continue
-            monitors = sorted(_zoo_log(run_folder, env).glob("*.monitor.csv"))
-            if not monitors:
-                continue
-            _, lengths, times = _read_monitor(monitors[0])
-            seconds.append(float(wall_time_at(np.array([steps]), np.cumsum(lengths), times)[0]))
+        seconds = [float(wall_time_at(np.array([steps]), r["monitor_steps"], r["monitor_times"])[0])
+                   for r in _runs(folder, env, algo)]  # fmt: skip
         if seconds:
             medians.append(float(np.median(seconds)))
     if not medians:
