@@ -437,6 +437,7 @@ def _stop(pool: ProcessPoolExecutor) -> None:
     waited for, and what they held is lost; ``shutdown`` would wait for the runs in progress.
     """
     processes = list((pool._processes or {}).values())  # no public handle on them before Python 3.14
+    manager = pool._executor_manager_thread  # taken before shutdown, which forgets it
     for process in processes:
         process.terminate()
     pool.shutdown(wait=False, cancel_futures=True)
@@ -446,9 +447,10 @@ def _stop(pool: ProcessPoolExecutor) -> None:
         if process.is_alive():  # a fitness that handles SIGTERM and goes on
             process.kill()
             process.join()
-    # the pool's manager thread notices the dead processes and closes its wake-up pipe; until Python 3.12 the
-    # interpreter's exit can write to that pipe while it closes (an OSError printed at exit), so let it finish now
-    manager = pool._executor_manager_thread
+    # the pool's manager thread notices the dead processes and joins them itself: until it has, a process it
+    # reaped can still read as alive here (its exit status is the manager's to record); it then closes its
+    # wake-up pipe, which until Python 3.12 the interpreter's exit can write to while it closes (an OSError
+    # printed at exit), so let it finish now
     if manager is not None:
         manager.join(5.0)
 
