@@ -28,7 +28,10 @@ def test_dead_worker_is_replaced_and_shutdown_leaves_no_process():
             pool.submit(os._exit, 3).result()
         # a broken pool refuses new tasks: the refusal comes back as a failed future, not raised
         assert isinstance(pool.submit(os.getpid).exception(), BrokenProcessPool)
+        manager = pool._executor._executor_manager_thread
         pool.replace()
+        # nothing of the old pool goes on: its processes, and the thread that reaps them and records their end
+        assert not manager.is_alive()
         assert not any(p.is_alive() for p in first)
         assert pool.submit(os.getpid).result() != os.getpid()
     assert children() <= before
