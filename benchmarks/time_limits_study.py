@@ -3,8 +3,10 @@
 Reads four suite folders of ``python -m sb3_tocla.zoo.comparison --suite`` (the same algorithms and
 seeds, each with one setting changed by ``--hyperparams``) and prints, per task and algorithm, the
 evaluation return at the task's budget and the mean of the evaluations in the last quarter of the
-budget (less noisy than one evaluation), then per variant the mean normalised score over the tasks
-and the tasks where the variant is above the baseline (the first folder). Only the seeds present in
+budget (less noisy than one evaluation), and the share of the training episodes within the budget
+that the time limit cut (where none is cut, the variants of the time limit's treatment are the same
+run), then per variant the mean normalised score over the tasks and the tasks where the variant is
+above the baseline (the first folder). Only the seeds present in
 every folder count (paired: seed s has the same initial networks everywhere). Writes the figures to
 a JSON file.
 
@@ -32,6 +34,7 @@ import math
 import warnings
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 
 from sb3_tocla.zoo import suite as suite_tasks
@@ -41,16 +44,33 @@ from sb3_tocla.zoo.suite_report import _runs, eval_at, normalised
 LAST_SHARE = 0.25
 
 
-def scores(folder: Path, env: str, algo: str) -> dict[int, tuple[float, float]]:
+def cut_share(episode_ends: np.ndarray, budget: int, time_limit: int) -> float:
     """
-    Each finished seed's evaluation at the task's budget and its mean evaluation in the budget's last quarter.
+    The share of the training episodes ended within ``budget`` steps that lasted ``time_limit`` steps,
+    the episodes the time limit cut (an episode that terminates at its last allowed step counts too:
+    the Monitor file does not tell the two apart).
+
+    :param episode_ends: the step count at the end of each episode, increasing (the Monitor's lengths, summed)
+    :param budget: the steps
+    :param time_limit: the task's ``max_episode_steps``
+    """
+    ends = np.asarray(episode_ends)
+    lengths = np.diff(ends[ends <= budget], prepend=0)
+    return float(np.mean(lengths >= time_limit)) if lengths.size else math.nan
+
+
+def scores(folder: Path, env: str, algo: str) -> dict[int, tuple[float, float, float]]:
+    """
+    Each finished seed's evaluation at the task's budget, its mean evaluation in the budget's last
+    quarter and the share of its training episodes that the time limit cut.
 
     :param folder: a suite folder (its task folders inside)
     :param env: the task
     :param algo: the Zoo name of the algorithm
-    :return: ``{seed: (final, last quarter)}``
+    :return: ``{seed: (final, last quarter, cut share)}``
     """
     budget = suite_tasks.SUITE[env]
+    time_limit = gym.spec(env).max_episode_steps
     result = {}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -58,7 +78,11 @@ def scores(folder: Path, env: str, algo: str) -> dict[int, tuple[float, float]]:
     for run in runs:
         steps, returns = np.asarray(run["eval_steps"]), np.asarray(run["eval_returns"])
         last = returns[(steps > (1 - LAST_SHARE) * budget) & (steps <= budget)]
-        result[run["seed"]] = (eval_at(steps, returns, budget), float(last.mean()) if last.size else math.nan)
+        result[run["seed"]] = (
+            eval_at(steps, returns, budget),
+            float(last.mean()) if last.size else math.nan,
+            cut_share(run["monitor_steps"], budget, time_limit),
+        )
     return result
 
 
@@ -79,8 +103,8 @@ def main(argv: list[str] | None = None) -> None:
     figures: dict = {"names": args.names, "folders": [str(f) for f in args.folders], "tasks": {}}
     normalised_scores = {algo: {name: [] for name in args.names} for algo in args.algos}
     above = {algo: {name: [] for name in args.names[1:]} for algo in args.algos}
-    print("| task | algorithm | " + " | ".join(args.names) + " |")
-    print("|---|---|" + "---|" * len(args.names))
+    print("| task | algorithm | " + " | ".join(args.names) + " | episodes cut |")
+    print("|---|---|" + "---|" * (len(args.names) + 1))
     for env in suite_tasks.SUITE:
         for algo in args.algos:
             per_folder = [scores(folder, env, algo) for folder in args.folders]
@@ -89,15 +113,23 @@ def main(argv: list[str] | None = None) -> None:
                 continue
             final = [float(np.mean([s[seed][0] for seed in seeds])) for s in per_folder]
             last = [float(np.mean([s[seed][1] for seed in seeds])) for s in per_folder]
-            figures["tasks"].setdefault(env, {})[algo] = {"seeds": seeds, "final": final, "last_quarter": last}
+            cut = [float(np.mean([s[seed][2] for seed in seeds])) for s in per_folder]
+            figures["tasks"].setdefault(env, {})[algo] = {
+                "seeds": seeds,
+                "final": final,
+                "last_quarter": last,
+                "episodes_cut": cut,
+            }
             for name, value in zip(args.names, last, strict=True):
                 normalised_scores[algo][name].append(normalised(value, env))
             for name, value in zip(args.names[1:], last[1:], strict=True):
                 if value > last[0]:
                     above[algo][name].append(env)
             cells = [f"{_number(f)} ({_number(q)})" for f, q in zip(final, last, strict=True)]
-            print(f"| {env} | {algo} | " + " | ".join(cells) + " |")
-    print("\ncells: the evaluation at the budget (the mean evaluation in the budget's last quarter), mean over seeds")
+            cuts = " / ".join(f"{c:.0%}" for c in cut)
+            print(f"| {env} | {algo} | " + " | ".join(cells) + f" | {cuts} |")
+    print("\ncells: the evaluation at the budget (the mean evaluation in the budget's last quarter), mean over seeds;")
+    print("episodes cut: the share of the training episodes that the time limit cut, folder by folder")
     figures["mean_normalised_last_quarter"] = {
         algo: {name: float(np.mean(v)) if v else math.nan for name, v in by_name.items()}
         for algo, by_name in normalised_scores.items()
