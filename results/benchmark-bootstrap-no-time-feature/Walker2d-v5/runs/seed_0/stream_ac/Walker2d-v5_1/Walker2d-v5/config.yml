@@ -1,0 +1,9 @@
+!!python/object/apply:collections.OrderedDict
+- - - bootstrap_time_limits
+    - true
+  - - env_wrapper
+    - null
+  - - n_timesteps
+    - 3000000.0
+  - - policy
+    - MlpPolicy
