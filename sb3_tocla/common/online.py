@@ -106,8 +106,10 @@ class OnlineActorCritic(BaseAlgorithm):
         and the critic see the scaled rewards, the episode statistics the env's own
     :param bootstrap_time_limits: at a time-limit truncation, treat the end as terminal, V = 0 (False,
         the default: as the paper's authors' code did, and what learns best on MountainCarContinuous-v0,
-        docs/reproduction.md), or bootstrap the critic's target from V(S_T) (True: SB3's convention,
-        right where the time limit is not part of the task)
+        docs/reproduction.md, and level or better with the streaming recipe and a time feature on the
+        nine-task benchmark), or bootstrap the critic's target from V(S_T) (True: SB3's convention,
+        right where the time limit is not part of the task, and better on most of the nine tasks with
+        the recipe and no time feature; docs/online_loop.md)
     :param recipe: None (the paper's settings) or ``"streaming"`` (docs/streaming.md): the arguments
         left at None take the recipe's values, and ``policy_kwargs`` is merged over the recipe's
         policy settings

@@ -48,7 +48,8 @@ class StreamAC(AC):
         (None: the recipe's True)
     :param bootstrap_time_limits: at a time-limit truncation, treat the end as terminal, V = 0 (False,
         the default, as stream AC(lambda) does with the time feature in the observation), or bootstrap
-        from V(S_T) (True)
+        from V(S_T) (True: better on 7 of the nine benchmark tasks without a time feature,
+        docs/online_loop.md)
     :param stats_window_size: window size for the rollout logging, in episodes
     :param tensorboard_log: the log location for tensorboard (if None, no logging)
     :param policy_kwargs: the policy's arguments that differ from the recipe's
