@@ -111,9 +111,8 @@ def main(argv: list[str] | None = None) -> None:
             seeds = sorted(set.intersection(*(set(s) for s in per_folder)))
             if not seeds:
                 continue
-            final = [float(np.mean([s[seed][0] for seed in seeds])) for s in per_folder]
-            last = [float(np.mean([s[seed][1] for seed in seeds])) for s in per_folder]
-            cut = [float(np.mean([s[seed][2] for seed in seeds])) for s in per_folder]
+            # the final evaluation, the last quarter's mean and the share cut, each a mean over the seeds, folder by folder
+            final, last, cut = ([float(np.mean([s[seed][k] for seed in seeds])) for s in per_folder] for k in range(3))
             figures["tasks"].setdefault(env, {})[algo] = {
                 "seeds": seeds,
                 "final": final,
