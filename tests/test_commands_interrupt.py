@@ -129,14 +129,14 @@ class Command:
                 pytest.fail(f"no {what} after {timeout} s:\n{self.err.read_text()}")
             time.sleep(0.2)
 
-    def interrupt(self, group: bool) -> tuple[int, float, set[tuple[int, int]]]:
+    def interrupt(self, group: bool, signum: int = signal.SIGINT) -> tuple[int, float, set[tuple[int, int]]]:
         """SIGINT to the command's process group (Ctrl-C in a terminal) or to its process alone; its exit status and time."""
         snapshot = _descendants(self.process.pid)
         sent = time.monotonic()
         if group:
-            os.killpg(self.process.pid, signal.SIGINT)
+            os.killpg(self.process.pid, signum)
         else:
-            self.process.send_signal(signal.SIGINT)
+            self.process.send_signal(signum)
         try:
             code = self.process.wait(timeout=60)
         except subprocess.TimeoutExpired:
@@ -144,9 +144,10 @@ class Command:
             code = self.process.wait()
         return code, time.monotonic() - sent, snapshot
 
-    def stop(self, group: bool, resume_hint: str) -> list[str]:
+    def stop(self, group: bool, resume_hint: str, signum: int = signal.SIGINT) -> list[str]:
         """Interrupt the command; what went wrong (the test adds its own checks before asserting that nothing did)."""
-        code, seconds, snapshot = self.interrupt(group)
+        code, seconds, snapshot = self.interrupt(group, signum)
+        expected, word = (143, "terminated") if signum == signal.SIGTERM else (130, "interrupted")
         # let the processes that got SIGKILL die before looking for them
         deadline = time.monotonic() + 2.0
         while _still_alive(snapshot, self.process.pid) and time.monotonic() < deadline:
@@ -158,11 +159,11 @@ class Command:
         err = self.err.read_text()
         last = err.strip().splitlines()[-1] if err.strip() else ""
         problems = [
-            f"exit status {code}, not 130" if code != 130 else "",
+            f"exit status {code}, not {expected}" if code != expected else "",
             f"took {seconds:.1f} s to stop" if seconds >= STOP_WITHIN else "",
             f"processes left behind: {left}" if left else "",
             "a traceback" if "Traceback" in err else "",
-            "" if "interrupted" in last and resume_hint in last else f"the last line does not say how to go on: {last!r}",
+            "" if word in last and resume_hint in last else f"the last line does not say how to go on: {last!r}",
         ]
         return [p for p in problems if p] + ([f"its stderr:\n{err}"] if any(problems) else [])
 
@@ -250,7 +251,8 @@ def test_learn_stops_on_ctrl_c_and_resumes(tmp_path, site):
     assert sorted(p.name for p in runs.iterdir()) == ["run_00.csv", "run_01.csv"]
 
 
-def test_comparison_stops_on_ctrl_c_and_resumes(tmp_path, site):
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
+def test_comparison_stops_on_ctrl_c_and_resumes(tmp_path, site, signum):
     output = tmp_path / "comparison"
     argv = ["-m", "sb3_tocla.zoo.comparison", "--output", str(output), "--algos", "tocla", "a2c", "--seeds", "1",
             "--env", "Pendulum-v1", "--steps", "1000", "--eval-freq", "500", "--eval-episodes", "1", "--workers", "2",
@@ -260,7 +262,8 @@ def test_comparison_stops_on_ctrl_c_and_resumes(tmp_path, site):
     # both training processes have started training (the Zoo writes its log as it goes)
     command.wait_for(lambda: all(log.exists() and log.stat().st_size > 0 for log in logs), "training runs")
     time.sleep(2.0)
-    problems = command.stop(True, "run the same command again")
+    # SIGTERM (kill, a batch scheduler) to the command alone: its runs' processes, in sessions of their own, die too
+    problems = command.stop(signum == signal.SIGINT, "run the same command again", signum)
     seed_0 = output / "runs" / "seed_0"
     problems += ["a run cut short counts as finished"] if list(seed_0.glob("*/run.json")) else []
     problems += ["a run cut short was recorded as failed"] if list(seed_0.glob("*.error.txt")) else []
@@ -269,3 +272,27 @@ def test_comparison_stops_on_ctrl_c_and_resumes(tmp_path, site):
     _finish(argv, tmp_path, site)
     assert len(list(seed_0.glob("*/run.json"))) == 2
     assert (output / "comparison.md").exists()
+
+
+def test_comparison_on_sigusr1_finishes_the_runs_in_progress_and_starts_no_more(tmp_path, site):
+    output = tmp_path / "comparison"
+    argv = ["-m", "sb3_tocla.zoo.comparison", "--output", str(output), "--algos", "tocla", "--seeds", "2",
+            "--env", "Pendulum-v1", "--steps", "600", "--eval-freq", "300", "--eval-episodes", "1", "--workers", "1",
+            "--budgets", "600", "--solved-return", "-200"]  # fmt: skip
+    runs = output / "runs"
+    command = Command(argv, tmp_path, _env(site, 0.005))
+    command.wait_for(lambda: (runs / "seed_0" / "tocla.log").exists(), "the first run")
+    time.sleep(1.0)
+    command.process.send_signal(signal.SIGUSR1)
+    code = command.process.wait(timeout=240)
+    err = command.err.read_text()
+    assert code == 0, err
+    assert "stopped on SIGUSR1" in err.strip().splitlines()[-1] and "Traceback" not in err
+    assert (runs / "seed_0" / "tocla" / "run.json").exists()  # the run in progress finished and is recorded
+    assert not (runs / "seed_1").exists()  # the one queued did not start
+    assert (output / "comparison.md").exists()  # the report of what finished
+    before = (runs / "seed_0" / "tocla" / "run.json").read_bytes()
+
+    _finish(argv, tmp_path, site)
+    assert (runs / "seed_1" / "tocla" / "run.json").exists()
+    assert (runs / "seed_0" / "tocla" / "run.json").read_bytes() == before  # not run again

@@ -17,7 +17,15 @@ from gymnasium.envs.classic_control.continuous_mountain_car import Continuous_Mo
 from sb3_tocla.experiments.layout import optimise_run_dir
 from sb3_tocla.experiments.optimise import run_optimisation
 from sb3_tocla.experiments.presets import PRESETS
-from sb3_tocla.tuning.commands import ChildProcesses, terminate_pool
+from sb3_tocla.tuning.commands import (
+    EXIT_INTERRUPTED,
+    EXIT_TERMINATED,
+    ChildProcesses,
+    Terminated,
+    interrupted,
+    stop_signals,
+    terminate_pool,
+)
 
 
 def _alive(pid: int) -> bool:
@@ -53,6 +61,42 @@ def _sleep(seconds: float) -> int:
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads the process table from /proc")
+def test_closed_child_processes_start_none_and_let_the_running_finish():
+    closed = threading.Event()
+    children = ChildProcesses(closed=closed)
+    codes = []
+    thread = threading.Thread(target=lambda: codes.append(children.run([sys.executable, "-c", "import time; time.sleep(1)"])))
+    thread.start()
+    time.sleep(0.3)
+    closed.set()
+    assert children.closed and not children.stopped
+    assert children.run([sys.executable, "-c", "raise SystemExit(3)"]) is None  # not started
+    thread.join(30)
+    assert codes == [0]  # the one running went on to its end
+
+
+def _wait_for(condition, seconds: float = 5.0) -> bool:
+    deadline = time.monotonic() + seconds
+    while not condition() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    return condition()
+
+
+def test_stop_signals_turn_sigterm_into_an_interrupt_and_sigusr1_into_a_drain_and_put_the_handlers_back(capsys):
+    before = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGUSR1)
+    drain = threading.Event()
+    with pytest.raises(Terminated) as error_info, stop_signals(drain):
+        os.kill(os.getpid(), signal.SIGUSR1)
+        assert _wait_for(drain.is_set)
+        os.kill(os.getpid(), signal.SIGTERM)
+        _wait_for(lambda: False, 5.0)  # the handler raises in this loop
+    assert (signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGUSR1)) == before
+    assert isinstance(error_info.value, KeyboardInterrupt)  # the commands' Ctrl-C path stops on it
+    assert interrupted("cmd", "go on", error_info.value) == EXIT_TERMINATED == 143
+    assert interrupted("cmd", "go on", KeyboardInterrupt()) == EXIT_INTERRUPTED == 130
+    assert capsys.readouterr().err.splitlines() == ["cmd: terminated: go on", "cmd: interrupted: go on"]
+
+
 def test_terminate_pool_does_not_wait_for_its_tasks():
     pool = ProcessPoolExecutor(2)
     pids = {pool.submit(_sleep, 0.0).result()}

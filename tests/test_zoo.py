@@ -6,6 +6,9 @@ from __future__ import annotations
 import inspect
 import json
 import math
+import sys
+import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -392,6 +395,43 @@ def test_the_suite_runs_on_a_dask_cluster(tmp_path):
         assert record["steps"] == 400 and record["env"] == "Pendulum-v1"
         run = comparison.load_run(output / "Pendulum-v1", 0, algo, "Pendulum-v1")
         assert run["eval_steps"].tolist() == [200, 400] and run["curve"].steps[-1] == 400
+
+
+def _sleeping_runs(monkeypatch, seconds: float) -> None:
+    # every run's "Zoo process" makes its run folder, sleeps and ends with status 0 (then run.json is written)
+    def command(settings, algo, seed, output):
+        folder = comparison._run_folder(output, seed, algo)
+        return [sys.executable, "-c", f"import os, time; os.makedirs({str(folder)!r}); time.sleep({seconds})"]
+
+    monkeypatch.setattr(comparison, "_command", command)
+
+
+def test_a_drain_lets_the_runs_in_progress_finish_and_starts_no_more(tmp_path, monkeypatch):
+    _sleeping_runs(monkeypatch, 2.0)
+    settings = {"env": "Pendulum-v1", "steps": 100, "eval_freq": 50, "eval_episodes": 1}
+    jobs = [comparison.Job(tmp_path / "cmp", settings, "tocla", seed) for seed in range(4)]
+    drain = threading.Event()
+    threading.Timer(0.5, drain.set).start()  # the two first runs have started; they sleep on to 2 s
+    start = time.monotonic()
+    assert comparison.run_jobs(jobs, workers=2, verbose=0, drain=drain) == 0
+    assert time.monotonic() - start < 3.5  # no third run started after the first two
+    runs = tmp_path / "cmp" / "runs"
+    assert sorted(p.parent.parent.name for p in runs.glob("seed_*/tocla/run.json")) == ["seed_0", "seed_1"]
+    assert sorted(p.name for p in runs.iterdir()) == ["seed_0", "seed_1"]  # nothing of the runs not started
+
+    # the same jobs again, without a drain, run the two that did not start
+    assert comparison.run_jobs(jobs, workers=2, verbose=0) == 0
+    assert len(list(runs.glob("seed_*/tocla/run.json"))) == 4
+
+
+def test_a_drain_set_before_the_start_runs_nothing_and_fails_nothing(tmp_path, monkeypatch):
+    _sleeping_runs(monkeypatch, 0.0)
+    settings = {"env": "Pendulum-v1", "steps": 100, "eval_freq": 50, "eval_episodes": 1}
+    drain = threading.Event()
+    drain.set()
+    jobs = [comparison.Job(tmp_path / "cmp", settings, algo, 0) for algo in ("tocla", "ac", "cacla")]
+    assert comparison.run_jobs(jobs, workers=2, verbose=0, drain=drain) == 0
+    assert not (tmp_path / "cmp" / "runs").exists()
 
 
 @pytest.mark.parametrize(

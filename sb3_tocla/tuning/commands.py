@@ -23,15 +23,17 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Executor, Future, InvalidStateError, ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
 __all__ = [
     "EXIT_INTERRUPTED",
+    "EXIT_TERMINATED",
     "ChildProcesses",
     "StoppableExecutor",
+    "Terminated",
     "dask_executor",
     "directory",
     "env_id",
@@ -41,11 +43,14 @@ __all__ = [
     "json_object",
     "non_negative_int",
     "positive_int",
+    "stop_signals",
     "terminate_pool",
 ]
 
 #: the exit status of a command stopped by Ctrl-C (128 + SIGINT, as a shell reports it)
 EXIT_INTERRUPTED = 128 + signal.SIGINT
+#: the exit status of a command stopped by SIGTERM (128 + SIGTERM)
+EXIT_TERMINATED = 128 + signal.SIGTERM
 
 
 # ---- argument types: each refuses a bad value with what is allowed (argparse adds the option's name)
@@ -121,16 +126,51 @@ def env_id(text: str) -> str:
 # ---- Ctrl-C -------------------------------------------------------------------------------------
 
 
-def interrupted(prog: str, how_to_go_on: str) -> int:
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised (by :func:`stop_signals`) where Ctrl-C raises KeyboardInterrupt: a command stops the same way."""
+
+
+def interrupted(prog: str, how_to_go_on: str, error: BaseException | None = None) -> int:
     """
-    Say, in one line, that a command was stopped by Ctrl-C and how to go on.
+    Say, in one line, that a command was stopped by Ctrl-C (or SIGTERM) and how to go on.
 
     :param prog: the command's name
     :param how_to_go_on: e.g. "run the same command again to go on"
-    :return: :data:`EXIT_INTERRUPTED`, for the command to exit with
+    :param error: the KeyboardInterrupt that stopped it; a :class:`Terminated` says "terminated"
+    :return: :data:`EXIT_INTERRUPTED`, or :data:`EXIT_TERMINATED` after SIGTERM, for the command to exit with
     """
-    print(f"{prog}: interrupted: {how_to_go_on}", file=sys.stderr)
-    return EXIT_INTERRUPTED
+    terminated = isinstance(error, Terminated)
+    print(f"{prog}: {'terminated' if terminated else 'interrupted'}: {how_to_go_on}", file=sys.stderr)
+    return EXIT_TERMINATED if terminated else EXIT_INTERRUPTED
+
+
+def _raise_terminated(signum: int, frame: Any) -> None:
+    raise Terminated
+
+
+@contextlib.contextmanager
+def stop_signals(drain: threading.Event | None = None) -> Iterator[None]:
+    """
+    In a command's main thread, for the block's time: SIGTERM (``kill``, a batch scheduler's stop)
+    stops the command as Ctrl-C does, by raising :class:`Terminated` there; with ``drain``, SIGUSR1
+    sets it, which the command reads as "let what runs finish, start nothing more". The handlers
+    before the block are put back after it; in any other thread nothing changes (Python handles
+    signals in the main thread alone).
+
+    :param drain: the event SIGUSR1 sets (None: SIGUSR1 keeps its handler)
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {signal.SIGTERM: signal.signal(signal.SIGTERM, _raise_terminated)}
+    if drain is not None:
+        previous[signal.SIGUSR1] = signal.signal(signal.SIGUSR1, lambda signum, frame: drain.set())
+    try:
+        yield
+    finally:
+        for signum, handler in previous.items():
+            # None: a handler not installed from Python, which cannot be put back from here
+            signal.signal(signum, handler if handler is not None else signal.SIG_DFL)
 
 
 def dask_executor(address: str | None, parser: argparse.ArgumentParser) -> tuple[Executor | None, Any]:
@@ -238,24 +278,32 @@ class ChildProcesses:
     The child processes of a command, each in a session of its own (out of reach of the terminal's
     Ctrl-C, and a process group with whatever it starts), stopped together by :meth:`stop`.
     :meth:`run` may be called from several threads at once.
+
+    :param closed: once it is set, no more processes start (those running go on to their end)
     """
 
-    def __init__(self) -> None:
+    def __init__(self, closed: threading.Event | None = None) -> None:
         self._lock = threading.Lock()
         self._running: set[subprocess.Popen] = set()
+        self._closed = closed
         self.stopped = False
+
+    @property
+    def closed(self) -> bool:
+        """Whether no more processes start: :meth:`stop` was called, or ``closed`` is set."""
+        return self.stopped or (self._closed is not None and self._closed.is_set())
 
     def run(self, command: Sequence[str], input: bytes | None = None, **popen_kwargs: Any) -> int | None:
         """
-        Run a command to its end (nothing, once :meth:`stop` was called).
+        Run a command to its end (nothing, once :meth:`stop` was called or ``closed`` set).
 
         :param command: the command
         :param input: bytes to write to its standard input (None: it inherits this process's)
         :param popen_kwargs: more arguments of ``subprocess.Popen`` (``stdout``, ``env``, ...)
-        :return: its exit status; None if :meth:`stop` ended it or came before it started
+        :return: its exit status; None if :meth:`stop` ended it, or it came after :meth:`stop` or ``closed``
         """
         with self._lock:  # a process is started and registered, or not at all, never behind stop()'s back
-            if self.stopped:
+            if self.closed:
                 return None
             stdin = subprocess.PIPE if input is not None else None
             process = subprocess.Popen(command, stdin=stdin, start_new_session=True, **popen_kwargs)

@@ -19,7 +19,10 @@ reports. A run is finished when its ``run.json`` exists, which is written (atomi
 process has ended with status 0; a run that fails leaves ``<algo>.error.txt`` and the others go on.
 Ctrl-C kills every run's process at once (their sessions are their own: the Zoo would save a model
 cut short and end with status 0 on a Ctrl-C of its own), records nothing of the runs cut short
-(their folders are removed when they run again) and exits with status 130.
+(their folders are removed when they run again) and exits with status 130; SIGTERM (``kill``, a
+batch scheduler's stop) does the same and exits with status 143. SIGUSR1 (``kill -USR1 <pid>``)
+stops the command gently: the runs in progress go on to their end and are recorded, no other starts,
+the report is written and the command exits with status 0; the same command run again goes on.
 
 Layout of the output folder::
 
@@ -44,10 +47,11 @@ import os
 import shutil
 import subprocess
 import sys
+import threading
 import time
 import warnings
 from collections.abc import Callable, Sequence
-from concurrent.futures import Executor, Future, ThreadPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, ThreadPoolExecutor, wait
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -62,6 +66,7 @@ from sb3_tocla.tuning.commands import (
     finite_float,
     interrupted,
     positive_int,
+    stop_signals,
 )
 from sb3_tocla.version import __version__
 from sb3_tocla.zoo import ALGORITHMS, hyperparams_file
@@ -162,7 +167,9 @@ def _run_one(
     settings: dict[str, Any], algo: str, seed: int, output: Path, children: ChildProcesses
 ) -> tuple[bool | None, float]:
     # one Zoo training run in its own process; a stale folder of an unfinished run is removed first.
-    # None: stopped (children.stop()), nothing recorded
+    # None: stopped (children.stop()) or not started (children closed), nothing recorded
+    if children.closed:
+        return None, 0.0
     folder = _run_folder(output, seed, algo)
     if folder.exists():
         shutil.rmtree(folder)
@@ -237,6 +244,7 @@ def run_all(
     workers: int = 1,
     verbose: int = 1,
     executor: Executor | None = None,
+    drain: threading.Event | None = None,
 ) -> int:
     """
     Train every (algorithm, seed) pair not yet finished, seed by seed, ``workers`` at a time.
@@ -253,9 +261,11 @@ def run_all(
     :param workers: runs at a time, >= 1
     :param verbose: 0 silent, 1 one line per finished run
     :param executor: run on it instead (a Dask cluster's, as :func:`run_jobs`)
+    :param drain: once it is set, no run starts (as :func:`run_jobs`)
     :return: the number of runs that failed
     """
-    return run_jobs([Job(output, settings, algo, seed) for seed in seeds for algo in algos], workers, verbose, executor)
+    jobs = [Job(output, settings, algo, seed) for seed in seeds for algo in algos]
+    return run_jobs(jobs, workers, verbose, executor, drain)
 
 
 def _run_detached(settings: dict[str, Any], algo: str, seed: int, output: Path) -> tuple[bool | None, float]:
@@ -263,7 +273,13 @@ def _run_detached(settings: dict[str, Any], algo: str, seed: int, output: Path) 
     return _run_one(settings, algo, seed, output, ChildProcesses())
 
 
-def run_jobs(jobs: Sequence[Job], workers: int = 1, verbose: int = 1, executor: Executor | None = None) -> int:
+def run_jobs(
+    jobs: Sequence[Job],
+    workers: int = 1,
+    verbose: int = 1,
+    executor: Executor | None = None,
+    drain: threading.Event | None = None,
+) -> int:
     """
     Train every job not yet finished, in the order given, ``workers`` at a time: the runs of one
     comparison or of several (the suite's tasks), each comparison's settings checked against its folder.
@@ -280,6 +296,10 @@ def run_jobs(jobs: Sequence[Job], workers: int = 1, verbose: int = 1, executor: 
     :param workers: runs at a time, >= 1 (without an executor)
     :param verbose: 0 silent, 1 one line per finished run
     :param executor: where the runs go (None: ``workers`` processes on this machine)
+    :param drain: once it is set (the command's SIGUSR1), no run starts and those running go on to
+        their end and are recorded, then this returns; on a Dask cluster, whose queued runs cannot be
+        told from its running ones, every run not finished is cancelled, and those running go on and
+        are recorded if they finish, as on Ctrl-C
     :return: the number of runs that failed
     """
     for output, settings in {job.output: job.settings for job in jobs}.items():
@@ -287,8 +307,8 @@ def run_jobs(jobs: Sequence[Job], workers: int = 1, verbose: int = 1, executor: 
     todo = [job for job in jobs if not (_run_folder(job.output, job.seed, job.algo) / "run.json").exists()]
     if verbose and len(todo) < len(jobs):
         print(f"{len(jobs) - len(todo)} runs already finished: skipped")
-    failed = 0
-    children = ChildProcesses()
+    failed = done = 0
+    children = ChildProcesses(closed=drain)  # a set drain starts no Zoo process, race-free
     futures: dict[Future, Job] = {}
     with ThreadPoolExecutor(max_workers=workers) as pool:
         try:
@@ -296,15 +316,30 @@ def run_jobs(jobs: Sequence[Job], workers: int = 1, verbose: int = 1, executor: 
                 futures = {pool.submit(_run_one, *_arguments(job), children): job for job in todo}
             else:
                 futures = {executor.submit(_run_detached, *_arguments(job)): job for job in todo}
-            for done, future in enumerate(as_completed(futures), start=1):
-                job = futures[future]
-                ok, wall_time = future.result()
-                failed += not ok
-                if verbose:
-                    where = _run_folder(job.output, job.seed, job.algo)
-                    status = "done" if ok else f"FAILED (see {where.parent / (job.algo + '.error.txt')})"
-                    run = f"{job.settings['env']} {job.algo} seed {job.seed}"
-                    print(f"[{done}/{len(todo)}] {run}: {status} in {wall_time:.0f} s", flush=True)
+            pending, draining = set(futures), False
+            while pending:
+                # with a drain, look at it twice a second (a signal handler cannot wake this wait)
+                finished, pending = wait(pending, timeout=None if drain is None else 0.5, return_when=FIRST_COMPLETED)
+                if drain is not None and drain.is_set() and not draining:
+                    draining = True
+                    cancelled = {future for future in pending if future.cancel()}
+                    pending -= cancelled
+                    if verbose:
+                        print(f"SIGUSR1: {len(cancelled)} runs will not start; waiting for the {len(pending)} running")
+                for future in finished:
+                    if future.cancelled():
+                        continue
+                    job = futures[future]
+                    ok, wall_time = future.result()
+                    if ok is None:  # not started: the drain came first
+                        continue
+                    failed += not ok
+                    done += 1
+                    if verbose:
+                        where = _run_folder(job.output, job.seed, job.algo)
+                        status = "done" if ok else f"FAILED (see {where.parent / (job.algo + '.error.txt')})"
+                        run = f"{job.settings['env']} {job.algo} seed {job.seed}"
+                        print(f"[{done}/{len(todo)}] {run}: {status} in {wall_time:.0f} s", flush=True)
         except BaseException:
             # Ctrl-C (which reaches this thread alone) or an error: no run starts, those running here are killed
             pool.shutdown(wait=False, cancel_futures=True)
@@ -589,12 +624,15 @@ def main(argv: Sequence[str] | None = None) -> None:
     """
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.drain = threading.Event()  # SIGUSR1: the runs in progress finish, no more start
+    go_on = "run the same command again to go on"
     try:
-        _compare(parser, args)
-    except KeyboardInterrupt:
-        raise SystemExit(
-            interrupted(parser.prog, f"the finished runs are kept in {args.output}; run the same command again to go on")
-        ) from None
+        with stop_signals(args.drain):
+            _compare(parser, args)
+    except KeyboardInterrupt as error:  # Ctrl-C, or SIGTERM (Terminated)
+        raise SystemExit(interrupted(parser.prog, f"the finished runs are kept in {args.output}; {go_on}", error)) from None
+    if args.drain.is_set():
+        print(f"{parser.prog}: stopped on SIGUSR1 after the runs in progress, which are kept; {go_on}", file=sys.stderr)
 
 
 _DEFAULTS = {"env": "MountainCarContinuous-v0", "steps": 50_000, "eval_freq": 10_000, "eval_episodes": 5}
@@ -644,7 +682,13 @@ def _compare(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
             parser,
             args,
             lambda executor: run_all(
-                args.output, args.algos, range(args.seeds), settings, workers=args.workers, executor=executor
+                args.output,
+                args.algos,
+                range(args.seeds),
+                settings,
+                workers=args.workers,
+                executor=executor,
+                drain=args.drain,
             ),
         )
     report(args.output, args.budgets, args.solved_return)
@@ -661,6 +705,11 @@ def _on_executor(parser: argparse.ArgumentParser, args: argparse.Namespace, work
     finally:
         if client is not None:
             client.close()
+
+
+def _run_queue(parser: argparse.ArgumentParser, args: argparse.Namespace, jobs: Sequence[Job]) -> int:
+    # the jobs, --workers at a time or on the cluster of --dask-scheduler, until done or drained (SIGUSR1)
+    return _on_executor(parser, args, lambda executor: run_jobs(jobs, args.workers, executor=executor, drain=args.drain))
 
 
 def _suite_settings(env: str, budget_only: bool = False) -> dict[str, Any]:
@@ -704,7 +753,7 @@ def _compare_suite(parser: argparse.ArgumentParser, args: argparse.Namespace) ->
             for env in envs
             for algo in args.algos
         ]
-        failed = _on_executor(parser, args, lambda executor: run_jobs(jobs, workers=args.workers, executor=executor))
+        failed = _run_queue(parser, args, jobs)
     else:
         failed = 0
     for env in envs:
@@ -809,7 +858,7 @@ def _compare_wall_clock(parser: argparse.ArgumentParser, args: argparse.Namespac
                 jobs += [Job(wall_clock_folder(args.output, env, algo), settings, algo, seed) for seed in range(args.seeds)]
         # seed by seed, as the suite
         jobs.sort(key=lambda job: job.seed)
-        failed = _on_executor(parser, args, lambda executor: run_jobs(jobs, workers=args.workers, executor=executor))
+        failed = _run_queue(parser, args, jobs)
     _suite_report(args.output)
     if failed:
         raise SystemExit(f"{failed} runs failed: see the <algo>.error.txt files in {args.output}/<env>/wall-clock")
