@@ -709,7 +709,8 @@ def _on_executor(parser: argparse.ArgumentParser, args: argparse.Namespace, work
 
 def _run_queue(parser: argparse.ArgumentParser, args: argparse.Namespace, jobs: Sequence[Job]) -> int:
     # the jobs, --workers at a time or on the cluster of --dask-scheduler, until done or drained (SIGUSR1)
-    return _on_executor(parser, args, lambda executor: run_jobs(jobs, args.workers, executor=executor, drain=args.drain))
+    workers, drain = args.workers, args.drain
+    return _on_executor(parser, args, lambda executor: run_jobs(jobs, workers=workers, executor=executor, drain=drain))
 
 
 def _suite_settings(env: str, budget_only: bool = False) -> dict[str, Any]:
