@@ -187,8 +187,12 @@ def _error_records(checkpoint: Path) -> list[str]:
     return [f"a failed run recorded: {r}" for r in _records(checkpoint)[1:] if r.get("error")]
 
 
-@pytest.mark.parametrize("group", [True, False], ids=["ctrl-c", "sigint-to-the-command"])
-def test_tune_stops_on_ctrl_c_and_resumes(tmp_path, site, group):
+@pytest.mark.parametrize(
+    "group, signum",
+    [(True, signal.SIGINT), (False, signal.SIGINT), (False, signal.SIGTERM)],
+    ids=["ctrl-c", "sigint-to-the-command", "sigterm-to-the-command"],
+)
+def test_tune_stops_on_ctrl_c_and_resumes(tmp_path, site, group, signum):
     output = tmp_path / "study"
     argv = ["-m", "sb3_tocla.tuning", "--algo", "TOCLA", "--env", "MountainCarContinuous-v0", "--output", str(output),
             "--population", "2", "--tournament", "2", "--generations", "2", "--episodes", "2", "--repeats", "2",
@@ -197,7 +201,7 @@ def test_tune_stops_on_ctrl_c_and_resumes(tmp_path, site, group):
     checkpoint = output / "checkpoint.jsonl"
     command = Command(argv, tmp_path, _env(site, 0.02))
     command.wait_for(lambda: _has_run_record(checkpoint), "finished run")
-    problems = command.stop(group, "--resume")
+    problems = command.stop(group, "--resume", signum)
     problems += _error_records(checkpoint)
     problems += ["a result.json"] if (output / "result.json").exists() else []
     assert not problems, "\n".join(problems)
@@ -233,7 +237,8 @@ def test_optimise_stops_on_ctrl_c_and_resumes(tmp_path, site, workers):
         assert checkpoints[algo].read_bytes().startswith(before[algo])
 
 
-def test_learn_stops_on_ctrl_c_and_resumes(tmp_path, site):
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
+def test_learn_stops_on_ctrl_c_and_resumes(tmp_path, site, signum):
     output = tmp_path / "experiment"
     argv = ["-m", "sb3_tocla.experiments", "learn", "--preset", "smoke", "--algos", "AC", "--output", str(output),
             "--workers", "2", "--verbose", "0"]  # fmt: skip
@@ -242,7 +247,7 @@ def test_learn_stops_on_ctrl_c_and_resumes(tmp_path, site):
     # the pool's two workers have started their runs (a run of 3 slowed episodes takes 12 s)
     command.wait_for(lambda: len(_descendants(command.process.pid)) >= 2, "worker processes")
     time.sleep(3.0)
-    problems = command.stop(True, "run the same command again")
+    problems = command.stop(signum == signal.SIGINT, "run the same command again", signum)
     recorded = sorted(p.name for p in runs.iterdir()) if runs.exists() else []
     problems += [f"runs cut short were recorded: {recorded}"] if recorded else []
     assert not problems, "\n".join(problems)

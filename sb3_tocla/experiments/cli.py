@@ -36,6 +36,7 @@ from sb3_tocla.tuning.commands import (
     json_object,
     non_negative_int,
     positive_int,
+    stop_signals,
 )
 
 __all__ = ["build_parser", "main"]
@@ -138,14 +139,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     Run one subcommand.
 
     :param argv: the arguments (None: ``sys.argv[1:]``)
-    :return: the exit status: 0; 1 when some runs failed or data is missing; 130 on Ctrl-C
+    :return: the exit status: 0; 1 when some runs failed or data is missing; 130 on Ctrl-C, 143 on SIGTERM
     """
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return _command(parser, args)
-    except KeyboardInterrupt:
-        return interrupted(parser.prog, f"what finished is kept in {args.output}; run the same command again to go on")
+        with stop_signals():
+            return _command(parser, args)
+    except KeyboardInterrupt as error:  # Ctrl-C, or SIGTERM (Terminated)
+        how = f"what finished is kept in {args.output}; run the same command again to go on"
+        return interrupted(parser.prog, how, error)
 
 
 def _command(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:

@@ -33,6 +33,7 @@ from sb3_tocla.tuning.commands import (
     json_object,
     non_negative_int,
     positive_int,
+    stop_signals,
 )
 from sb3_tocla.tuning.sb3_fitness import ALGORITHMS, RESERVED_KWARGS, SB3Fitness
 from sb3_tocla.tuning.search_spaces import middle_genome, paper_genes
@@ -100,19 +101,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     Run (or resume) a study and print its best genome.
 
     :param argv: the arguments (None: ``sys.argv[1:]``)
-    :return: the exit status: 0; 1 when every evaluation failed; 130 on Ctrl-C
+    :return: the exit status: 0; 1 when every evaluation failed; 130 on Ctrl-C, 143 on SIGTERM
     """
     parser = build_parser()
     args = parser.parse_args(argv)
     checkpoint = args.output / "checkpoint.jsonl"
     try:
-        return _tune(parser, args, checkpoint)
-    except KeyboardInterrupt:
+        with stop_signals():
+            return _tune(parser, args, checkpoint)
+    except KeyboardInterrupt as error:  # Ctrl-C, or SIGTERM (Terminated)
         if _holds_study(checkpoint):
-            return interrupted(
-                parser.prog, f"the finished runs are kept in {checkpoint}; run the command again with --resume to go on"
-            )
-        return interrupted(parser.prog, "no study was started; run the command again")
+            how = f"the finished runs are kept in {checkpoint}; run the command again with --resume to go on"
+            return interrupted(parser.prog, how, error)
+        return interrupted(parser.prog, "no study was started; run the command again", error)
 
 
 def _tune(parser: argparse.ArgumentParser, args: argparse.Namespace, checkpoint: Path) -> int:

@@ -4,7 +4,8 @@ What the package's three commands (``sb3-tocla-tune``, ``sb3-tocla-experiments``
 what is allowed, and stopping at once on Ctrl-C.
 
 On Ctrl-C a command stops every process it started, records nothing that was cut short, prints one
-line saying how to go on and exits with :data:`EXIT_INTERRUPTED`. The processes it starts are kept
+line saying how to go on and exits with :data:`EXIT_INTERRUPTED`; on SIGTERM (:func:`stop_signals`)
+it does the same and exits with :data:`EXIT_TERMINATED`. The processes it starts are kept
 out of reach of the terminal's Ctrl-C (a worker ignores it, a child process runs in its own session),
 so that the command alone decides how each one stops: one that is cut short must not record itself
 as done (the Zoo's ``train`` saves its model and exits with status 0 on a Ctrl-C of its own).
