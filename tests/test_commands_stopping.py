@@ -163,3 +163,4 @@ def test_every_command_help_says_what_ctrl_c_does(module, argv, capsys):
     assert exit_info.value.code == 0
     text = " ".join(capsys.readouterr().out.split())
     assert "Ctrl-C stops" in text and "exit status 130" in text and "the same command" in text
+    assert "SIGTERM too, 143" in text

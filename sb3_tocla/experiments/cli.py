@@ -41,7 +41,10 @@ from sb3_tocla.tuning.commands import (
 
 __all__ = ["build_parser", "main"]
 
-_CTRL_C = "Ctrl-C stops {what} at once (exit status 130), keeping what finished; the same command goes on from there."
+_CTRL_C = (
+    "Ctrl-C stops {what} at once (exit status 130; SIGTERM too, 143), keeping what finished; the same command goes "
+    "on from there."
+)
 
 
 def _algo(text: str) -> str:

@@ -42,9 +42,9 @@ __all__ = ["build_parser", "main"]
 
 _EPILOG = (
     "Before the study one model is made and learns one step: arguments that make no model that runs stop the command "
-    "with the model's error. Exit status 1: every evaluation failed. Ctrl-C stops the study at once (exit status 130): "
-    "the runs that finished are kept in the checkpoint, those cut short are not, and the same command with --resume "
-    "goes on from there."
+    "with the model's error. Exit status 1: every evaluation failed. Ctrl-C stops the study at once (exit status 130; "
+    "SIGTERM too, 143): the runs that finished are kept in the checkpoint, those cut short are not, and the same "
+    "command with --resume goes on from there."
 )
 
 

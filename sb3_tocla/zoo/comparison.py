@@ -552,8 +552,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m sb3_tocla.zoo.comparison",
         description="Our algorithms against SB3's, each trained by the RL Baselines3 Zoo at one budget of steps.",
-        epilog="Ctrl-C stops every run at once (exit status 130): the runs that finished are kept, those cut short are "
-        "not, and the same command trains them again.",
+        epilog="Ctrl-C stops every run at once (exit status 130; SIGTERM too, 143): the runs that finished are kept, those "
+        "cut short are not, and the same command trains them again. SIGUSR1 (kill -USR1 PID) lets the runs in progress "
+        "finish and starts no more.",
     )
     parser.add_argument("--output", type=directory, required=True, help="the comparison's folder (resumed if it exists)")
     parser.add_argument(
