@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 # The CPU build of torch: installed first, so that no requirement pulls a CUDA build of several GB.
 TORCH_SPEC ?= torch==2.13.0
 
-.PHONY: install dev test test-fast lint format demo docs clean
+.PHONY: install dev test test-fast lint format demo docs benchmark-report clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -48,6 +48,14 @@ demo: install
 # The documentation site, in docs/_build/html: any Sphinx warning fails the build.
 docs: $(VENV)/.installed-docs
 	$(BIN)/sphinx-build -W --keep-going -q -b html docs docs/_build/html
+
+# the suite's report from the finished runs in results/benchmark, its headline table copied into the README
+benchmark-report: dev
+	$(BIN)/python -m sb3_tocla.zoo.comparison --suite --output results/benchmark --report-only
+	$(BIN)/python -c "import pathlib; readme = pathlib.Path('README.md'); text = readme.read_text(); \
+	begin, end = '<!-- headline: results/benchmark/headline.md -->\n', '<!-- /headline -->'; \
+	table = pathlib.Path('results/benchmark/headline.md').read_text(); \
+	readme.write_text(text[: text.index(begin) + len(begin)] + table + text[text.index(end) :])"
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache docs/_build

@@ -2,6 +2,7 @@
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -9,7 +10,15 @@ from scipy import stats
 
 from sb3_tocla.zoo import comparison
 from sb3_tocla.zoo import suite as suite_tasks
-from sb3_tocla.zoo.suite_report import eval_at, eval_within, normalised, suite_report, t_interval, wall_time_at
+from sb3_tocla.zoo.suite_report import (
+    eval_at,
+    eval_within,
+    headline_table,
+    normalised,
+    suite_report,
+    t_interval,
+    wall_time_at,
+)
 
 
 def test_eval_at_takes_the_last_evaluation_within_the_budget():
@@ -105,6 +114,53 @@ def test_the_report_of_two_tasks(tmp_path):
     assert "paper" not in stream_ac[0] and stream_ac[3].endswith(" | - | 5,819 (1M) / 9,536 (1M) |")
     for picture in ("curves.png", "wall_clock.png", "aggregates.png"):
         assert (tmp_path / picture).stat().st_size > 10_000
+
+
+def _figures(evaluation: dict[int, list[float]]) -> dict:
+    return {"evaluation": evaluation}
+
+
+def test_the_headline_bolds_what_solved_at_every_seed_or_the_best_mean_and_adds_the_long_runs_row():
+    nan = math.nan
+    summary = {
+        "tasks": {
+            "LunarLanderContinuous-v3": {  # solved: >= 200 at every seed
+                "tocla": _figures({500_000: [210.0, 190.0]}),
+                "stream_ac": _figures({500_000: [205.0, 251.0]}),
+                "ac": _figures({500_000: [230.0]}),
+                "tocla_paper": _figures({500_000: [300.0]}),  # not a column: the recipe's five only
+            },
+            "Hopper-v5": {  # no threshold: the best mean; the long runs' row, with the run cut short left out
+                "tocla": _figures({1_000_000: [1000.0, 2000.0], 3_000_000: [3000.0, nan]}),
+                "fac": _figures({1_000_000: [1600.0], 3_000_000: [2000.0]}),
+            },
+        }
+    }
+    lines = headline_table(summary)
+    assert (
+        lines[0] == "| task (budget) | seeds | AC | CACLA | FAC | TOCLA | StreamAC | published: RL Zoo PPO / SAC (one run) |"
+    )
+    published = "271 (v2, 1M) / 260 (v2, 500k)"
+    assert lines[2] == f"| LunarLanderContinuous-v3 (500k) | 1-2 | **230** | - | - | 200 ± 10 | **228 ± 23** | {published} |"
+    assert lines[3] == "| Hopper-v5 (1M) | 1-2 | - | - | **1,600** | 1,500 ± 500 | - | 2,410 (v3, 1M) / 2,326 (v3, 1M) |"
+    assert lines[4] == "| Hopper-v5 (3M) | 1 | - | - | 2,000 | **3,000** | - | stream AC(lambda): 2,173 (v4) |"
+    assert len(lines) == 5
+    # summary.json read back: its budgets are strings
+    as_json = json.loads(json.dumps(summary))
+    assert headline_table(as_json) == lines
+
+
+def test_the_readme_headline_is_the_reports():
+    # the README's benchmark table is results/benchmark/headline.md, which is the committed summary's
+    root = Path(__file__).resolve().parent.parent
+    readme = (root / "README.md").read_text()
+    begin, end = "<!-- headline: results/benchmark/headline.md -->\n", "<!-- /headline -->"
+    assert begin in readme and end in readme
+    block = readme[readme.index(begin) + len(begin) : readme.index(end)]
+    headline = (root / "results" / "benchmark" / "headline.md").read_text()
+    summary = json.loads((root / "results" / "benchmark" / "summary.json").read_text())
+    assert headline.splitlines() == headline_table(summary), "headline.md is not the summary's: make benchmark-report"
+    assert block == headline, "the README's headline table is not results/benchmark/headline.md: make benchmark-report"
 
 
 def test_the_report_needs_a_finished_run(tmp_path):

@@ -777,7 +777,7 @@ def _suite_report(output: Path) -> None:
         from sb3_tocla.zoo.suite_report import suite_report
 
         suite_report(output)
-        print(f"wrote {output / 'benchmark.md'}, curves.png, wall_clock.png, aggregates.png and summary.json")
+        print(f"wrote {output / 'benchmark.md'}, headline.md, curves.png, wall_clock.png, aggregates.png and summary.json")
 
 
 def wall_clock_folder(output: Path, env: str, algo: str) -> Path:

@@ -24,7 +24,7 @@ import numpy as np
 from sb3_tocla.zoo import comparison
 from sb3_tocla.zoo import suite as suite_tasks
 
-__all__ = ["eval_at", "eval_within", "normalised", "suite_report", "t_interval", "wall_time_at"]
+__all__ = ["eval_at", "eval_within", "headline_table", "normalised", "suite_report", "t_interval", "wall_time_at"]
 
 #: the confidence of the curves' intervals and of the aggregates' bootstrap intervals
 CONFIDENCE = 0.95
@@ -240,6 +240,59 @@ def _algorithm_table(algo: str, summary: dict[str, Any]) -> list[str]:
     return lines
 
 
+def _bold_where(means: dict[str, float], solved: dict[str, bool] | None) -> set[str]:
+    # the headline's bold cells: solved at every seed where the task has a threshold, else the best mean
+    if solved is not None:
+        return {algo for algo, ok in solved.items() if ok}
+    finite = {algo: m for algo, m in means.items() if not math.isnan(m)}
+    return {max(finite, key=finite.get)} if finite else set()
+
+
+def headline_table(summary: dict[str, Any]) -> list[str]:
+    """
+    The suite's summary table (the README's headline): per task, the final evaluation of each of our
+    algorithms with the recipe, mean ± std over its seeds, at the budget (and for the long runs at
+    their end too), next to the RL Zoo's published PPO and SAC (and stream AC(lambda)'s figure).
+    Bold: solved at every seed, or the best mean of ours on a row with no threshold.
+
+    :param summary: the summary :func:`suite_report` makes (or its ``summary.json``, read back)
+    :return: the table's markdown lines
+    """
+    ours = list(comparison.ALGORITHMS)
+    header = ["task (budget)", "seeds", *[comparison._label(a) for a in ours], "published: RL Zoo PPO / SAC (one run)"]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for env, figures in summary["tasks"].items():
+        budget = suite_tasks.SUITE[env]
+        steps = suite_tasks.run_steps(env)
+        # the evaluations by budget (the keys of summary.json are strings)
+        evaluation = {a: {int(b): v for b, v in figures[a]["evaluation"].items()} for a in ours if a in figures}
+        budgets = [budget] + ([steps] if steps > budget and any(steps in e for e in evaluation.values()) else [])
+        for b in budgets:
+            values = {a: [v for v in e.get(b, []) if not math.isnan(v)] for a, e in evaluation.items()}
+            means = {a: float(np.mean(v)) if v else math.nan for a, v in values.items()}
+            threshold = suite_tasks.SOLVED.get(env) if b == budget else None
+            solved = None if threshold is None else {a: bool(v) and min(v) >= threshold for a, v in values.items()}
+            bold = _bold_where(means, solved)
+            counts = sorted({len(v) for v in values.values() if v})
+            seeds = "-" if not counts else str(counts[0]) if len(counts) == 1 else f"{counts[0]}-{counts[-1]}"
+            cells = [f"{env} ({_steps(b)})", seeds]
+            for algo in ours:
+                cell = _cell(values[algo]) if algo in values else "-"
+                cells.append(f"**{cell}**" if algo in bold else cell)
+            if b == budget:
+                zoo = suite_tasks.PUBLISHED.get(env, {})
+                published = " / ".join(
+                    f"{zoo[a][0]:,.0f} ({zoo[a][1].rsplit('-', 1)[1]}, {_steps(zoo[a][2])})" if a in zoo else "-"
+                    for a in ("ppo", "sac")
+                )
+                cells.append(published if zoo else "")
+            else:
+                score, version = suite_tasks.STREAM_AC_REFERENCE.get(env, (math.nan, ""))
+                cells.append(f"stream AC(lambda): {score:,.0f} ({version.rsplit('-', 1)[1]})" if version else "")
+            lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
 def _aggregates(
     finals: dict[str, dict[str, list[float]]], envs: list[str], reps: int, seed: int
 ) -> tuple[dict[str, Any], dict[str, np.ndarray] | None, list[str]]:
@@ -348,6 +401,7 @@ def suite_report(output: Path, reps: int = 2000, seed: int = 0) -> dict[str, Any
             lines.append(f"| {comparison._label(algo)} | " + " | ".join(cells) + " |")
         lines.append("")
     (output / "benchmark.md").write_text("\n".join(lines))
+    (output / "headline.md").write_text("\n".join(headline_table(summary)) + "\n")
     # each of our algorithms' rows, for its docs page
     (output / "algorithms").mkdir(exist_ok=True)
     for algo in comparison.ALGORITHMS:
