@@ -325,7 +325,11 @@ def run_jobs(
                     cancelled = {future for future in pending if future.cancel()}
                     pending -= cancelled
                     if verbose:
-                        print(f"SIGUSR1: {len(cancelled)} runs will not start; waiting for the {len(pending)} running")
+                        print(
+                            f"stopping after the runs in progress: {len(cancelled)} will not start, "
+                            f"{len(pending)} go on to their end",
+                            flush=True,
+                        )
                 for future in finished:
                     if future.cancelled():
                         continue
