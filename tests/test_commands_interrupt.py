@@ -292,7 +292,7 @@ def test_comparison_on_sigusr1_finishes_the_runs_in_progress_and_starts_no_more(
     code = command.process.wait(timeout=240)
     err = command.err.read_text()
     assert code == 0, err
-    assert "stopped on SIGUSR1" in err.strip().splitlines()[-1] and "Traceback" not in err
+    assert "SIGUSR1: no run started after it" in err.strip().splitlines()[-1] and "Traceback" not in err
     assert (runs / "seed_0" / "tocla" / "run.json").exists()  # the run in progress finished and is recorded
     assert not (runs / "seed_1").exists()  # the one queued did not start
     assert (output / "comparison.md").exists()  # the report of what finished

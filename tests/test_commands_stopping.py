@@ -60,14 +60,16 @@ def _sleep(seconds: float) -> int:
     return os.getpid()
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads the process table from /proc")
 def test_closed_child_processes_start_none_and_let_the_running_finish():
     closed = threading.Event()
     children = ChildProcesses(closed=closed)
     codes = []
-    thread = threading.Thread(target=lambda: codes.append(children.run([sys.executable, "-c", "import time; time.sleep(1)"])))
+    sleeper = [sys.executable, "-c", "print('started', flush=True); import time; time.sleep(1)"]
+    read, write = os.pipe()
+    thread = threading.Thread(target=lambda: codes.append(children.run(sleeper, stdout=write)))
     thread.start()
-    time.sleep(0.3)
+    assert os.fdopen(read).readline() == "started\n"  # it runs
+    os.close(write)
     closed.set()
     assert children.closed and not children.stopped
     assert children.run([sys.executable, "-c", "raise SystemExit(3)"]) is None  # not started
@@ -97,6 +99,7 @@ def test_stop_signals_turn_sigterm_into_an_interrupt_and_sigusr1_into_a_drain_an
     assert capsys.readouterr().err.splitlines() == ["cmd: terminated: go on", "cmd: interrupted: go on"]
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads the process table from /proc")
 def test_terminate_pool_does_not_wait_for_its_tasks():
     pool = ProcessPoolExecutor(2)
     pids = {pool.submit(_sleep, 0.0).result()}

@@ -410,12 +410,17 @@ def test_a_drain_lets_the_runs_in_progress_finish_and_starts_no_more(tmp_path, m
     _sleeping_runs(monkeypatch, 2.0)
     settings = {"env": "Pendulum-v1", "steps": 100, "eval_freq": 50, "eval_episodes": 1}
     jobs = [comparison.Job(tmp_path / "cmp", settings, "tocla", seed) for seed in range(4)]
-    drain = threading.Event()
-    threading.Timer(0.5, drain.set).start()  # the two first runs have started; they sleep on to 2 s
-    start = time.monotonic()
-    assert comparison.run_jobs(jobs, workers=2, verbose=0, drain=drain) == 0
-    assert time.monotonic() - start < 3.5  # no third run started after the first two
     runs = tmp_path / "cmp" / "runs"
+    drain = threading.Event()
+
+    def drain_once_two_run():  # the two first runs' processes have made their folders; they sleep on for 2 s
+        deadline = time.monotonic() + 60
+        while len(list(runs.glob("seed_*/tocla"))) < 2 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        drain.set()
+
+    threading.Thread(target=drain_once_two_run, daemon=True).start()
+    assert comparison.run_jobs(jobs, workers=2, verbose=0, drain=drain) == 0
     assert sorted(p.parent.parent.name for p in runs.glob("seed_*/tocla/run.json")) == ["seed_0", "seed_1"]
     assert sorted(p.name for p in runs.iterdir()) == ["seed_0", "seed_1"]  # nothing of the runs not started
 

@@ -197,8 +197,12 @@ def dask_executor(address: str | None, parser: argparse.ArgumentParser) -> tuple
 
 
 def ignore_sigint() -> None:
-    """The initializer of a worker process: ignore Ctrl-C, which the command handles by stopping the worker itself."""
+    """
+    The initializer of a worker process: ignore Ctrl-C, which the command handles by stopping the
+    worker itself, and let SIGTERM end it (a forked worker would inherit :func:`stop_signals`' handler).
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 def terminate_pool(pool: ProcessPoolExecutor) -> None:

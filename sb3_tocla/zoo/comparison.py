@@ -22,7 +22,10 @@ cut short and end with status 0 on a Ctrl-C of its own), records nothing of the 
 (their folders are removed when they run again) and exits with status 130; SIGTERM (``kill``, a
 batch scheduler's stop) does the same and exits with status 143. SIGUSR1 (``kill -USR1 <pid>``)
 stops the command gently: the runs in progress go on to their end and are recorded, no other starts,
-the report is written and the command exits with status 0; the same command run again goes on.
+the report is written and the command exits with status 0; the same command run again goes on. (On
+a Dask cluster, whose queue cannot tell the runs in progress from those waiting, SIGUSR1 cancels
+every run not finished, and those in progress go on on the cluster and are recorded when they end,
+as after a Ctrl-C: let them end before running the command again.)
 
 Layout of the output folder::
 
@@ -175,7 +178,6 @@ def _run_one(
         shutil.rmtree(folder)
     log = folder.parent / f"{algo}.log"
     error = folder.parent / f"{algo}.error.txt"
-    error.unlink(missing_ok=True)
     folder.parent.mkdir(parents=True, exist_ok=True)
     command = _command(settings, algo, seed, output)
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
@@ -185,6 +187,8 @@ def _run_one(
     wall_time = time.perf_counter() - start
     if returncode is None:
         return None, wall_time
+    # an earlier failure's record goes once the run has run (a run that fails again writes its own)
+    error.unlink(missing_ok=True)
     if returncode != 0:
         tail = log.read_text().splitlines()[-40:]
         error.write_text(f"exit status {returncode}: {' '.join(command)}\n" + "\n".join(tail) + "\n")
@@ -637,7 +641,11 @@ def main(argv: Sequence[str] | None = None) -> None:
     except KeyboardInterrupt as error:  # Ctrl-C, or SIGTERM (Terminated)
         raise SystemExit(interrupted(parser.prog, f"the finished runs are kept in {args.output}; {go_on}", error)) from None
     if args.drain.is_set():
-        print(f"{parser.prog}: stopped on SIGUSR1 after the runs in progress, which are kept; {go_on}", file=sys.stderr)
+        if args.dask_scheduler:
+            kept = "the runs in progress on the cluster go on there and are recorded when they end: let them end, then"
+        else:
+            kept = "the runs that finished are kept;"
+        print(f"{parser.prog}: SIGUSR1: no run started after it; {kept} {go_on}", file=sys.stderr)
 
 
 _DEFAULTS = {"env": "MountainCarContinuous-v0", "steps": 50_000, "eval_freq": 10_000, "eval_episodes": 5}
