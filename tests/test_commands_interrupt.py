@@ -237,8 +237,12 @@ def test_optimise_stops_on_ctrl_c_and_resumes(tmp_path, site, workers):
         assert checkpoints[algo].read_bytes().startswith(before[algo])
 
 
-@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
-def test_learn_stops_on_ctrl_c_and_resumes(tmp_path, site, signum):
+@pytest.mark.parametrize(
+    "group, signum",
+    [(True, signal.SIGINT), (False, signal.SIGTERM), (True, signal.SIGTERM)],
+    ids=["ctrl-c", "sigterm", "sigterm-to-the-group"],  # the group's: the pool's workers get it too
+)
+def test_learn_stops_on_ctrl_c_and_resumes(tmp_path, site, group, signum):
     output = tmp_path / "experiment"
     argv = ["-m", "sb3_tocla.experiments", "learn", "--preset", "smoke", "--algos", "AC", "--output", str(output),
             "--workers", "2", "--verbose", "0"]  # fmt: skip
@@ -247,7 +251,7 @@ def test_learn_stops_on_ctrl_c_and_resumes(tmp_path, site, signum):
     # the pool's two workers have started their runs (a run of 3 slowed episodes takes 12 s)
     command.wait_for(lambda: len(_descendants(command.process.pid)) >= 2, "worker processes")
     time.sleep(3.0)
-    problems = command.stop(signum == signal.SIGINT, "run the same command again", signum)
+    problems = command.stop(group, "run the same command again", signum)
     recorded = sorted(p.name for p in runs.iterdir()) if runs.exists() else []
     problems += [f"runs cut short were recorded: {recorded}"] if recorded else []
     assert not problems, "\n".join(problems)
