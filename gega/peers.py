@@ -41,7 +41,8 @@ class Peers:
     The partial results go through files in a folder that every worker sees (one small JSON file per
     run, replaced atomically). Sharing is a saving, not a requirement: a worker that cannot reach
     the folder (a Dask worker on another machine, for instance) warns once and its runs bound on
-    their own, which is still exact.
+    their own, which is still exact. A run whose folder disappears after it has published (its study
+    ended and removed it) publishes into nothing, silently.
 
     :param folder: the folder of the study's shared partial results
     :param key: the candidate's name there (:func:`peers_key`)
@@ -54,6 +55,7 @@ class Peers:
         self.key = key
         self.repeat = repeat
         self.repeats = repeats
+        self._reached = False  # whether this run has published to the folder
 
     def _path(self, repeat: int) -> str:
         return os.path.join(self.folder, f"{self.key}.{repeat}.json")
@@ -71,7 +73,12 @@ class Peers:
             with open(temporary, "w") as file:
                 json.dump(partial, file)
             os.replace(temporary, path)
+            self._reached = True
         except OSError as error:
+            if self._reached:
+                # the folder this run reached is gone: its study ended (stopped, or finished without it) and
+                # removed it, so there is no one left to share with
+                return
             if not _warned:
                 _warned = True
                 warnings.warn(

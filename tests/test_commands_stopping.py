@@ -107,9 +107,10 @@ def test_terminate_pool_does_not_wait_for_its_tasks():
     time.sleep(0.5)
     started = time.monotonic()
     terminate_pool(pool)
-    assert time.monotonic() - started < 5
-    assert future.done()
-    assert not any(_alive(pid) for pid in pids)
+    took = time.monotonic() - started
+    assert took < 5, f"terminate_pool took {took:.1f} s"
+    assert future.done(), f"the running task was left {future._state} after {took:.1f} s"
+    assert not any(_alive(pid) for pid in pids), "a worker is still alive"
 
 
 @pytest.mark.slow

@@ -95,6 +95,24 @@ def test_peers_out_of_reach_bound_on_their_own(tmp_path):
     assert not list(tmp_path.glob("*.tmp"))
 
 
+def test_peers_whose_folder_went_after_they_published_stay_silent(tmp_path, monkeypatch):
+    # a run still going after its study stopped and removed the folder: nothing to warn about
+    monkeypatch.setattr(gega.peers, "_warned", False)
+    folder = tmp_path / "shared"
+    folder.mkdir()
+    peers = gega.Peers(folder, "c1-z", 0, 2)
+    peers.publish([1.0])
+    (folder / "c1-z.0.json").unlink()
+    folder.rmdir()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        peers.publish([1.0, 2.0])
+    assert caught == [] and peers.others() == []
+    # one that never reached its folder still warns
+    with pytest.warns(RuntimeWarning, match="cannot share their bounds"):
+        gega.Peers(folder, "c2-z", 0, 2).publish([1.0])
+
+
 def test_shares_bounds_needs_prunable():
     with pytest.raises(ValueError, match="shares_bounds=True needs prunable=True"):
         gega.FitnessByApproximation(lambda g, s: 0.0, sum, repeats=2, shares_bounds=True)
