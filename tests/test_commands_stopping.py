@@ -4,6 +4,7 @@ gega.run calls in threads on an executor the command does not own (a Dask cluste
 from __future__ import annotations
 
 import json
+import multiprocessing
 import os
 import signal
 import sys
@@ -22,6 +23,7 @@ from sb3_tocla.tuning.commands import (
     EXIT_TERMINATED,
     ChildProcesses,
     Terminated,
+    ignore_sigint,
     interrupted,
     stop_signals,
     terminate_pool,
@@ -97,6 +99,21 @@ def test_stop_signals_turn_sigterm_into_an_interrupt_and_sigusr1_into_a_drain_an
     assert interrupted("cmd", "go on", error_info.value) == EXIT_TERMINATED == 143
     assert interrupted("cmd", "go on", KeyboardInterrupt()) == EXIT_INTERRUPTED == 130
     assert capsys.readouterr().err.splitlines() == ["cmd: terminated: go on", "cmd: interrupted: go on"]
+
+
+def _handlers() -> tuple[bool, bool]:
+    return signal.getsignal(signal.SIGINT) is signal.SIG_IGN, signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+
+
+def test_a_forked_pool_worker_ignores_ctrl_c_and_dies_on_sigterm():
+    # the command's SIGTERM handler raises in its main thread; a forked worker that kept it would raise
+    # inside a task instead of ending, and outlive a command that stops its pool with SIGTERM
+    with stop_signals():
+        pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork"), initializer=ignore_sigint)
+        try:
+            assert pool.submit(_handlers).result(timeout=60) == (True, True)
+        finally:
+            pool.shutdown()
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads the process table from /proc")
