@@ -15,6 +15,7 @@ from sb3_tocla.zoo.suite_report import (
     eval_within,
     headline_table,
     normalised,
+    seeds_table,
     suite_report,
     t_interval,
     wall_time_at,
@@ -112,6 +113,7 @@ def test_the_report_of_two_tasks(tmp_path):
     assert not (tmp_path / "algorithms" / "tocla_paper.md").exists()
     stream_ac = (tmp_path / "algorithms" / "stream_ac.md").read_text().splitlines()
     assert "paper" not in stream_ac[0] and stream_ac[3].endswith(" | - | 5,819 (1M) / 9,536 (1M) |")
+    assert "| Pendulum-v1 (100k) | - | - | - | -400 / -300 | -200 / -250 |" in (tmp_path / "seeds.md").read_text()
     for picture in ("curves.png", "wall_clock.png", "aggregates.png"):
         assert (tmp_path / picture).stat().st_size > 10_000
 
@@ -148,6 +150,30 @@ def test_the_headline_bolds_what_solved_at_every_seed_or_the_best_mean_and_adds_
     # summary.json read back: its budgets are strings
     as_json = json.loads(json.dumps(summary))
     assert headline_table(as_json) == lines
+
+
+def test_the_seeds_table_shows_each_seeds_final_in_seed_order():
+    nan = math.nan
+    summary = {
+        "tasks": {
+            "Pendulum-v1": {
+                "tocla": {"seeds": [0, 2], "evaluation": {100_000: [-400.0, -300.0]}},
+                "ac": {"seeds": [1], "evaluation": {100_000: [-1234.4]}},
+                "tocla_paper": {"seeds": [0], "evaluation": {100_000: [-999.0]}},  # not a column
+            },
+            "Hopper-v5": {  # the long runs' row too; a run cut short before 3M is a "-"
+                "fac": {"seeds": [0, 1], "evaluation": {1_000_000: [1600.0, 900.0], 3_000_000: [2000.0, nan]}},
+            },
+        }
+    }
+    lines = seeds_table(summary)
+    assert lines[0] == "Final evaluation of each seed (seed 0 / seed 1 / seed 2):"
+    assert lines[2] == "| task (budget) | AC | CACLA | FAC | TOCLA | StreamAC |"
+    assert lines[4] == "| Pendulum-v1 (100k) | - / -1,234 / - | - | - | -400 / - / -300 | - |"
+    assert lines[5] == "| Hopper-v5 (1M) | - | - | 1,600 / 900 / - | - | - |"
+    assert lines[6] == "| Hopper-v5 (3M) | - | - | 2,000 / - / - | - | - |"
+    assert len(lines) == 7
+    assert seeds_table(json.loads(json.dumps(summary))) == lines
 
 
 def test_the_readme_headline_is_the_reports():

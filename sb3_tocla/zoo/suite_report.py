@@ -5,7 +5,8 @@ learning curves against steps and against wall-clock seconds, and the aggregates
 field reports (normalised scores, interquartile mean with stratified-bootstrap intervals, performance
 profiles), computed by the ``rliable`` library.
 
-Written into the suite's folder: ``benchmark.md`` (the tables), ``curves.png``, ``wall_clock.png``,
+Written into the suite's folder: ``benchmark.md`` (the tables), ``headline.md`` (the README's
+table), ``seeds.md`` (every seed's final evaluation), ``curves.png``, ``wall_clock.png``,
 ``aggregates.png`` and ``summary.json``. The arithmetic of a row (the evaluations at a budget, the
 normalised score, a t interval) is in small functions with no plotting in them.
 """
@@ -24,7 +25,16 @@ import numpy as np
 from sb3_tocla.zoo import comparison
 from sb3_tocla.zoo import suite as suite_tasks
 
-__all__ = ["eval_at", "eval_within", "headline_table", "normalised", "suite_report", "t_interval", "wall_time_at"]
+__all__ = [
+    "eval_at",
+    "eval_within",
+    "headline_table",
+    "normalised",
+    "seeds_table",
+    "suite_report",
+    "t_interval",
+    "wall_time_at",
+]
 
 #: the confidence of the curves' intervals and of the aggregates' bootstrap intervals
 CONFIDENCE = 0.95
@@ -293,6 +303,47 @@ def headline_table(summary: dict[str, Any]) -> list[str]:
     return lines
 
 
+def seeds_table(summary: dict[str, Any]) -> list[str]:
+    """
+    The final evaluation of every seed, one cell per task and algorithm of ours with the recipe: the
+    seeds' values in seed order (``-`` for a seed that has not finished, one ``-`` for an algorithm
+    with none), at the budget and, for the long runs, at their end. The headline's mean ± std hides
+    how far apart the seeds are; this shows it.
+
+    :param summary: the summary :func:`suite_report` makes (or its ``summary.json``, read back)
+    :return: the table's markdown lines
+    """
+    ours = list(comparison.ALGORITHMS)
+    seeds = sorted({s for figures in summary["tasks"].values() for a in ours if a in figures for s in figures[a]["seeds"]})
+    header = ["task (budget)", *[comparison._label(a) for a in ours]]
+    lines = [
+        f"Final evaluation of each seed ({' / '.join(f'seed {s}' for s in seeds)}):",
+        "",
+        "| " + " | ".join(header) + " |",
+        "|" + "---|" * len(header),
+    ]
+    for env, figures in summary["tasks"].items():
+        budget = suite_tasks.SUITE[env]
+        steps = suite_tasks.run_steps(env)
+        by_seed = {
+            a: {int(b): dict(zip(figures[a]["seeds"], values, strict=True)) for b, values in figures[a]["evaluation"].items()}
+            for a in ours
+            if a in figures
+        }
+        budgets = [budget] + ([steps] if steps > budget and any(steps in e for e in by_seed.values()) else [])
+        for b in budgets:
+            cells = [f"{env} ({_steps(b)})"]
+            for algo in ours:
+                values = by_seed.get(algo, {}).get(b, {})
+                shown = [values.get(s, math.nan) for s in seeds]
+                if all(math.isnan(v) for v in shown):
+                    cells.append("-")  # not run on this task
+                else:
+                    cells.append(" / ".join("-" if math.isnan(v) else f"{v:,.0f}" for v in shown))
+            lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
 def _aggregates(
     finals: dict[str, dict[str, list[float]]], envs: list[str], reps: int, seed: int
 ) -> tuple[dict[str, Any], dict[str, np.ndarray] | None, list[str]]:
@@ -402,6 +453,7 @@ def suite_report(output: Path, reps: int = 2000, seed: int = 0) -> dict[str, Any
         lines.append("")
     (output / "benchmark.md").write_text("\n".join(lines))
     (output / "headline.md").write_text("\n".join(headline_table(summary)) + "\n")
+    (output / "seeds.md").write_text("\n".join(seeds_table(summary)) + "\n")
     # each of our algorithms' rows, for its docs page
     (output / "algorithms").mkdir(exist_ok=True)
     for algo in comparison.ALGORITHMS:
