@@ -103,6 +103,7 @@ def test_the_report_of_two_tasks(tmp_path):
     iqm = summary["aggregates"]["metrics"]["tocla"]["iqm"]
     assert iqm[0] == pytest.approx(np.mean(tocla[1:3])) and iqm[1] <= iqm[0] <= iqm[2]
     assert summary["aggregates"]["tasks"] == ["Pendulum-v1", "HalfCheetah-v5"]
+    assert "aggregates_most_seeds" not in summary  # every task has both seeds
     # each algorithm's rows for its docs page: at 10%, 50%, 100%, the seeds solved, the paper's settings, the Zoo's
     page = (tmp_path / "algorithms" / "tocla.md").read_text().splitlines()
     assert (
@@ -116,6 +117,25 @@ def test_the_report_of_two_tasks(tmp_path):
     assert "| Pendulum-v1 (100k) | - | - | - | -400 / -300 | -200 / -250 |" in (tmp_path / "seeds.md").read_text()
     for picture in ("curves.png", "wall_clock.png", "aggregates.png"):
         assert (tmp_path / picture).stat().st_size > 10_000
+
+
+def test_the_aggregates_are_also_made_on_the_tasks_with_the_most_seeds(tmp_path):
+    # every task has seed 0, two of the three seed 1 too: the aggregates over all three use one seed, and a second
+    # set over the two tasks uses both
+    finals = {"Pendulum-v1": [-400.0, -300.0], "HalfCheetah-v5": [3000.0, 4000.0], "Hopper-v5": [1000.0]}
+    for env, values in finals.items():
+        for algo in ("tocla", "stream_ac"):
+            for seed, final in enumerate(values):
+                _fake_run(tmp_path / env, env, algo, seed, final)
+    summary = suite_report(tmp_path, reps=100)
+    assert summary["aggregates"]["seeds"] == 1 and len(summary["aggregates"]["tasks"]) == 3
+    more = summary["aggregates_most_seeds"]
+    assert more["seeds"] == 2 and more["tasks"] == ["Pendulum-v1", "HalfCheetah-v5"]
+    tocla = sorted(normalised(v, env) for env in more["tasks"] for v in finals[env])
+    assert more["metrics"]["tocla"]["iqm"][0] == pytest.approx(np.mean(tocla[1:3]))
+    report = (tmp_path / "benchmark.md").read_text()
+    assert "on 2 tasks (Pendulum-v1, HalfCheetah-v5), 2 seeds each" in report
+    assert "on 3 tasks (Pendulum-v1, Hopper-v5, HalfCheetah-v5), 1 seed each" in report
 
 
 def _figures(evaluation: dict[int, list[float]]) -> dict:

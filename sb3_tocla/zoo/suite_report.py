@@ -385,6 +385,24 @@ def _aggregates(
     return {"seeds": n, "tasks": envs, "normalised": {a: scores[a].tolist() for a in algos}, "metrics": table}, scores, []
 
 
+def _aggregate_lines(aggregates: dict[str, Any], reps: int) -> list[str]:
+    # the aggregates' sentence and table in the report
+    seeds = f"{aggregates['seeds']} seed" + ("s" if aggregates["seeds"] != 1 else "")
+    tasks = aggregates["tasks"]
+    lines = [
+        f"Normalised final evaluation returns (0: random actions, 1: the solved return, else SAC's published figure) "
+        f"on {len(tasks)} tasks ({', '.join(tasks)}), {seeds} each; "
+        f"{int(CONFIDENCE * 100)}% stratified-bootstrap intervals ({reps} replications, rliable).",
+        "",
+        "| algorithm | IQM | mean | median | optimality gap |",
+        "|---|---|---|---|---|",
+    ]
+    for algo, values in aggregates["metrics"].items():
+        cells = [f"{v[0]:.2f} [{v[1]:.2f}, {v[2]:.2f}]" for v in values.values()]
+        lines.append(f"| {comparison._label(algo)} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def suite_report(output: Path, reps: int = 2000, seed: int = 0) -> dict[str, Any]:
     """
     The suite's report from the finished runs in ``output`` (the folder of ``comparison --suite``).
@@ -436,21 +454,16 @@ def suite_report(output: Path, reps: int = 2000, seed: int = 0) -> dict[str, Any
     aggregates, scores, _ = _aggregates(finals, complete, reps, seed) if complete else ({}, None, [])
     summary["aggregates"] = aggregates
     if aggregates:
-        seeds = f"{aggregates['seeds']} seed" + ("s" if aggregates["seeds"] != 1 else "")
-        lines += [
-            "## Aggregates",
-            "",
-            f"Normalised final evaluation returns (0: random actions, 1: the solved return, else SAC's published figure) "
-            f"on {len(complete)} tasks ({', '.join(complete)}), {seeds} each; "
-            f"{int(CONFIDENCE * 100)}% stratified-bootstrap intervals ({reps} replications, rliable).",
-            "",
-            "| algorithm | IQM | mean | median | optimality gap |",
-            "|---|---|---|---|---|",
-        ]
-        for algo, values in aggregates["metrics"].items():
-            cells = [f"{v[0]:.2f} [{v[1]:.2f}, {v[2]:.2f}]" for v in values.values()]
-            lines.append(f"| {comparison._label(algo)} | " + " | ".join(cells) + " |")
-        lines.append("")
+        lines += ["## Aggregates", "", *_aggregate_lines(aggregates, reps), ""]
+        # and over the tasks where every algorithm of ours has more seeds than that, if there are two or more
+        mine = {a: finals[a] for a in ours}
+        seeds_of = {env: min(len(mine[a][env]) for a in ours) for env in complete}
+        most = max(seeds_of.values())
+        more_seeds = [env for env in complete if seeds_of[env] == most]
+        if most > aggregates["seeds"] and len(more_seeds) >= 2:
+            more, _, _ = _aggregates(mine, more_seeds, reps, seed)
+            summary["aggregates_most_seeds"] = more
+            lines += ["The same on the tasks with the most seeds:", "", *_aggregate_lines(more, reps), ""]
     (output / "benchmark.md").write_text("\n".join(lines))
     (output / "headline.md").write_text("\n".join(headline_table(summary)) + "\n")
     (output / "seeds.md").write_text("\n".join(seeds_table(summary)) + "\n")
