@@ -429,6 +429,32 @@ def test_a_drain_lets_the_runs_in_progress_finish_and_starts_no_more(tmp_path, m
     assert len(list(runs.glob("seed_*/tocla/run.json"))) == 4
 
 
+def test_a_task_whose_simulator_is_missing_ends_the_command_before_any_run(tmp_path, monkeypatch):
+    import gymnasium as gym
+
+    _sleeping_runs(monkeypatch, 0.0)
+    make = gym.make
+
+    def make_without_box2d(env_id, **kwargs):
+        if env_id == "LunarLanderContinuous-v3":
+            raise gym.error.DependencyNotInstalled('Box2D is not installed, run `pip install "gymnasium[box2d]"`')
+        return make(env_id, **kwargs)
+
+    monkeypatch.setattr(gym, "make", make_without_box2d)
+    settings = {"env": "Pendulum-v1", "steps": 100, "eval_freq": 50, "eval_episodes": 1}
+    jobs = [comparison.Job(tmp_path / "pendulum", settings, "tocla", 0)]
+    lunar = {**settings, "env": "LunarLanderContinuous-v3"}
+    jobs.append(comparison.Job(tmp_path / "lunar", lunar, "tocla", 0))
+    with pytest.raises(SystemExit, match=r"LunarLanderContinuous-v3 cannot be made on this machine \(Box2D is not"):
+        comparison.run_jobs(jobs, workers=2, verbose=0)
+    assert not list(tmp_path.glob("*/runs"))  # no run started, not even the Pendulum one
+    # once its runs are finished the task is not made again
+    comparison.run_jobs(jobs[:1], verbose=0)
+    (tmp_path / "lunar" / "runs" / "seed_0" / "tocla").mkdir(parents=True)
+    (tmp_path / "lunar" / "runs" / "seed_0" / "tocla" / "run.json").write_text("{}")
+    assert comparison.run_jobs(jobs, workers=2, verbose=0) == 0
+
+
 def test_a_drain_set_before_the_start_runs_nothing_and_fails_nothing(tmp_path, monkeypatch):
     _sleeping_runs(monkeypatch, 0.0)
     settings = {"env": "Pendulum-v1", "steps": 100, "eval_freq": 50, "eval_episodes": 1}

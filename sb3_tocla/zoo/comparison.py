@@ -53,7 +53,7 @@ import sys
 import threading
 import time
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, ThreadPoolExecutor, wait
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -231,6 +231,23 @@ def _check_settings(output: Path, settings: dict[str, Any]) -> None:
         _write_atomic(path, json.dumps(settings, indent=2) + "\n")
 
 
+def _check_dependencies(envs: Iterable[str]) -> None:
+    # each task can be made here: a task whose simulator is not installed (MuJoCo, Box2D) would fail every one of
+    # its runs, each after its process's start; other errors are left to the runs (the Zoo registers tasks of its own)
+    import gymnasium as gym
+
+    for env in envs:
+        try:
+            gym.make(env).close()
+        except gym.error.DependencyNotInstalled as error:
+            raise SystemExit(
+                f"{env} cannot be made on this machine ({error}); no run started. "
+                "pip install 'sb3-tocla[benchmark]' installs MuJoCo and Box2D, the suite's simulators"
+            ) from None
+        except Exception:
+            pass
+
+
 class Job(NamedTuple):
     """One training run of a comparison: an algorithm, a seed, and the comparison's folder and settings."""
 
@@ -294,7 +311,9 @@ def run_jobs(
     With an ``executor`` (a Dask cluster's ``Client.get_executor()``) each run is a task of its own,
     whose Zoo process the worker starts, as many at a time as the cluster runs; the output folder
     must then be on a file system the workers share. Ctrl-C cancels the runs not started; those
-    running go on to their end on the cluster and are recorded if they finish.
+    running go on to their end on the cluster and are recorded if they finish. Without one, a task
+    whose simulator is not installed here (``gymnasium.error.DependencyNotInstalled``) ends the
+    command (``SystemExit``) before any run starts.
 
     :param jobs: the runs
     :param workers: runs at a time, >= 1 (without an executor)
@@ -311,6 +330,8 @@ def run_jobs(
     todo = [job for job in jobs if not (_run_folder(job.output, job.seed, job.algo) / "run.json").exists()]
     if verbose and len(todo) < len(jobs):
         print(f"{len(jobs) - len(todo)} runs already finished: skipped")
+    if executor is None:
+        _check_dependencies(dict.fromkeys(job.settings["env"] for job in todo))
     failed = done = 0
     children = ChildProcesses(closed=drain)  # a set drain starts no Zoo process, race-free
     futures: dict[Future, Job] = {}
