@@ -258,6 +258,12 @@ def _bold_where(means: dict[str, float], solved: dict[str, bool] | None) -> set[
     return {max(finite, key=finite.get)} if finite else set()
 
 
+def _row_budgets(env: str, evaluation: dict[str, dict[int, Any]]) -> list[int]:
+    # a task's rows in the summary tables: its budget, and the long runs' end where a run of ours reached it
+    budget, steps = suite_tasks.SUITE[env], suite_tasks.run_steps(env)
+    return [budget] + ([steps] if steps > budget and any(steps in e for e in evaluation.values()) else [])
+
+
 def headline_table(summary: dict[str, Any]) -> list[str]:
     """
     The suite's summary table (the README's headline): per task, the final evaluation of each of our
@@ -273,11 +279,9 @@ def headline_table(summary: dict[str, Any]) -> list[str]:
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for env, figures in summary["tasks"].items():
         budget = suite_tasks.SUITE[env]
-        steps = suite_tasks.run_steps(env)
         # the evaluations by budget (the keys of summary.json are strings)
         evaluation = {a: {int(b): v for b, v in figures[a]["evaluation"].items()} for a in ours if a in figures}
-        budgets = [budget] + ([steps] if steps > budget and any(steps in e for e in evaluation.values()) else [])
-        for b in budgets:
+        for b in _row_budgets(env, evaluation):
             values = {a: [v for v in e.get(b, []) if not math.isnan(v)] for a, e in evaluation.items()}
             means = {a: float(np.mean(v)) if v else math.nan for a, v in values.items()}
             threshold = suite_tasks.SOLVED.get(env) if b == budget else None
@@ -323,15 +327,12 @@ def seeds_table(summary: dict[str, Any]) -> list[str]:
         "|" + "---|" * len(header),
     ]
     for env, figures in summary["tasks"].items():
-        budget = suite_tasks.SUITE[env]
-        steps = suite_tasks.run_steps(env)
         by_seed = {
             a: {int(b): dict(zip(figures[a]["seeds"], values, strict=True)) for b, values in figures[a]["evaluation"].items()}
             for a in ours
             if a in figures
         }
-        budgets = [budget] + ([steps] if steps > budget and any(steps in e for e in by_seed.values()) else [])
-        for b in budgets:
+        for b in _row_budgets(env, by_seed):
             cells = [f"{env} ({_steps(b)})"]
             for algo in ours:
                 values = by_seed.get(algo, {}).get(b, {})
