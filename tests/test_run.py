@@ -110,6 +110,26 @@ def test_predict_deterministic_is_actor_mean():
     assert np.all(np.abs(stochastic) <= 1.0)
 
 
+def test_predict_sets_the_evaluation_mode_only_where_a_module_is_not_in_it(monkeypatch):
+    from torch import nn
+
+    model = TOCLA("MlpPolicy", "MountainCarContinuous-v0", seed=0, recipe="streaming")
+    obs = np.array([[-0.5, 0.01]], dtype=np.float32)
+    model.predict(obs, deterministic=True)
+    assert not any(module.training for module in model.policy.modules())
+    calls = []
+    train = nn.Module.train
+    monkeypatch.setattr(nn.Module, "train", lambda module, mode=True: calls.append(mode) or train(module, mode))
+    model.predict(obs, deterministic=True)
+    assert calls == []  # every module in evaluation mode already: nothing walked
+    model.policy.actor[0].train()  # a module a user put back in training mode
+    calls.clear()
+    model.predict(obs, deterministic=True)
+    assert not model.policy.actor[0].training and calls and not any(calls)
+    model.policy.set_training_mode(True)
+    assert all(module.training for module in model.policy.modules())
+
+
 def test_observation_scaling():
     import torch as th
 

@@ -294,6 +294,17 @@ class OnlineActorCriticPolicy(BasePolicy):
         )
         return data
 
+    def set_training_mode(self, mode: bool) -> None:
+        """
+        Put the networks in training or evaluation mode, only where a module is not in it already.
+        ``predict`` calls this at every call, and ``nn.Module.train`` sets the flag of every submodule
+        anew, which was about a quarter of a ``predict`` call's time (``benchmarks/predict_speed.py``).
+
+        :param mode: True for training mode, False for evaluation mode
+        """
+        if any(module.training != mode for module in self.modules()):
+            self.train(mode)
+
     def __getstate__(self) -> dict[str, Any]:
         state = super().__getstate__()
         # numpy views of the tensors: a copy or a pickle would hold copies, not views
