@@ -6,6 +6,7 @@ from __future__ import annotations
 import inspect
 import json
 import math
+import os
 import sys
 import threading
 import time
@@ -285,6 +286,13 @@ def test_the_suite_runs_each_task_in_its_folder_and_reports(tmp_path, capsys, mo
     assert [row.split(" | ")[0] for row in table[2:]] == ["| StreamAC", "| TOCLA (paper)"]
     record = json.loads((folder / "runs" / "seed_0" / "paper" / "tocla" / "run.json").read_text())
     assert record["steps_per_s"] == pytest.approx(600 / record["wall_time_s"]) and record["sb3_tocla"] == __version__
+    # what the run ran on: the versions of the packages a result depends on, and the machine
+    import gymnasium
+    import torch
+
+    assert record["versions"]["gymnasium"] == gymnasium.__version__ and record["versions"]["torch"] == torch.__version__
+    assert set(record["versions"]) >= {"stable_baselines3", "mujoco", "box2d", "numpy"}
+    assert record["machine"]["cpu"] and record["machine"]["cpu_count"] == os.cpu_count()
     # the paper's file: the class defaults (no recipe), as the Zoo recorded the run's settings
     config = (folder / "runs" / "seed_0" / "paper" / "tocla" / "Pendulum-v1_1" / "Pendulum-v1" / "config.yml").read_text()
     assert "recipe" not in config and "TimeFeatureWrapper" not in config

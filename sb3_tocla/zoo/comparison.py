@@ -36,7 +36,9 @@ Layout of the output folder::
     runs/seed_<s>/<algo>/run.json            written when the run finished: the settings, the
                                              command, the package's version, the wall time, the
                                              steps it ran (with a wall-clock budget: those of its
-                                             finished episodes) and steps/s
+                                             finished episodes) and steps/s, the versions of the
+                                             packages it ran on (SB3, gymnasium, MuJoCo, torch...)
+                                             and the machine's CPU
     runs/seed_<s>/<algo>.log                 the Zoo's output
     comparison.md, comparison.png, summary.json
 """
@@ -166,6 +168,36 @@ def _write_atomic(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
+# the packages a run's result or speed depends on, recorded in its run.json (the Zoo process runs in this Python)
+_PACKAGES = ("stable_baselines3", "sb3_contrib", "rl_zoo3", "gymnasium", "mujoco", "box2d", "torch", "numpy", "numba")
+
+
+def _versions() -> dict[str, str | None]:
+    # each package's installed version, None where it is not installed
+    from importlib import metadata
+
+    versions: dict[str, str | None] = {}
+    for name in _PACKAGES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = None
+    return versions
+
+
+def _machine() -> dict[str, Any]:
+    # the CPU's model name (Linux's /proc/cpuinfo, else what platform tells) and count: wall times differ by machine
+    import platform
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as info:
+            cpu = next((line.split(":", 1)[1].strip() for line in info if line.startswith("model name")), cpu)
+    except OSError:
+        pass
+    return {"cpu": cpu, "cpu_count": os.cpu_count()}
+
+
 def _run_one(
     settings: dict[str, Any], algo: str, seed: int, output: Path, children: ChildProcesses
 ) -> tuple[bool | None, float]:
@@ -205,6 +237,8 @@ def _run_one(
         "command": command[1:],
         "sb3_tocla": __version__,
         "python": sys.version.split()[0],
+        "versions": _versions(),
+        "machine": _machine(),
     }
     _write_atomic(folder / "run.json", json.dumps(record, indent=2) + "\n")
     return True, wall_time
