@@ -122,10 +122,13 @@ def test_terminate_pool_does_not_wait_for_its_tasks():
     pids = {pool.submit(_sleep, 0.0).result()}
     future = pool.submit(_sleep, 60.0)
     time.sleep(0.5)
+    manager = pool._executor_manager_thread
     started = time.monotonic()
     terminate_pool(pool)
     took = time.monotonic() - started
     assert took < 5, f"terminate_pool took {took:.1f} s"
+    # the manager thread fails the running task's future once it sees the worker dead: waited for
+    assert manager is not None and not manager.is_alive(), "terminate_pool did not wait for the manager thread"
     assert future.done(), f"the running task was left {future._state} after {took:.1f} s"
     assert not any(_alive(pid) for pid in pids), "a worker is still alive"
 

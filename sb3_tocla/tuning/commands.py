@@ -213,14 +213,16 @@ def terminate_pool(pool: ProcessPoolExecutor) -> None:
     """
     # before Python 3.14 (terminate_workers) a ProcessPoolExecutor has no public way to stop its running tasks
     workers = list((pool._processes or {}).values())
+    # taken before shutdown(wait=False), which sets it to None
+    manager = pool._executor_manager_thread
     for worker in workers:
         worker.kill()
     pool.shutdown(wait=False, cancel_futures=True)
     for worker in workers:
         worker.join()
-    # as gega's pool stop does: let the manager thread close its wake-up pipe before the interpreter exits,
-    # which before Python 3.12 can write to the pipe while it closes
-    manager = pool._executor_manager_thread
+    # as gega's pool stop does: wait for the manager thread, which fails the running tasks' futures
+    # (BrokenProcessPool) once it sees their workers dead and closes its wake-up pipe before the
+    # interpreter exits (before Python 3.12 it can write to the pipe while it closes)
     if manager is not None:
         manager.join(5.0)
 
