@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 # The CPU build of torch: installed first, so that no requirement pulls a CUDA build of several GB.
 TORCH_SPEC ?= torch==2.13.0
 
-.PHONY: install dev test test-fast lint format demo docs benchmark-report clean
+.PHONY: install dev test test-fast lint format demo docs benchmark benchmark-report clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -18,6 +18,11 @@ $(VENV)/.installed: $(BIN)/python pyproject.toml
 
 $(VENV)/.installed-dev: $(VENV)/.installed pyproject.toml
 	$(BIN)/pip install --quiet -e ".[extra,tests]"
+	touch $@
+
+# MuJoCo and Box2D, for the suite's tasks
+$(VENV)/.installed-benchmark: $(VENV)/.installed-dev pyproject.toml
+	$(BIN)/pip install --quiet -e ".[extra,tests,benchmark]"
 	touch $@
 
 $(VENV)/.installed-docs: $(VENV)/.installed pyproject.toml
@@ -48,6 +53,17 @@ demo: install
 # The documentation site, in docs/_build/html: any Sphinx warning fails the build.
 docs: $(VENV)/.installed-docs
 	$(BIN)/sphinx-build -W --keep-going -q -b html docs docs/_build/html
+
+# The suite of docs/benchmark.md on local processes: the five with the recipe at SEEDS seeds, the paper's four
+# at one, SB3's SAC and PPO for the wall-clock curves, then the report. Resumable: finished runs are skipped.
+SEEDS ?= 3
+WORKERS ?= 2
+SUITE := OMP_NUM_THREADS=1 $(BIN)/python -m sb3_tocla.zoo.comparison --suite --output results/benchmark
+benchmark: $(VENV)/.installed-benchmark
+	$(SUITE) --algos ac cacla fac tocla stream_ac --seeds $(SEEDS) --workers $(WORKERS)
+	$(SUITE) --algos ac_paper cacla_paper fac_paper tocla_paper --seeds 1 --workers $(WORKERS)
+	$(SUITE) --wall-clock --seeds $(SEEDS) --workers $(WORKERS)
+	$(MAKE) benchmark-report
 
 # the suite's report from the finished runs in results/benchmark, its headline table copied into the README
 benchmark-report: dev
