@@ -55,13 +55,14 @@ def test_eval_within_takes_the_last_evaluation_within_the_seconds():
     assert math.isnan(eval_within(seconds, returns, 5.0))
 
 
-def _fake_run(folder, env, algo, seed, finals, steps_per_s=1000.0):
-    # a finished run as the comparison records it: run.json, the Monitor file and evaluations.npz
+def _fake_run(folder, env, algo, seed, finals, steps_per_s=1000.0, steps=None):
+    # a finished run as the comparison records it: run.json, the Monitor file and evaluations.npz (steps: the task's
+    # budget unless given)
     run = comparison._run_folder(folder, seed, algo)
     log = run / f"{env}_1"
     log.mkdir(parents=True)
-    budget = suite_tasks.SUITE[env]
-    evals = np.arange(1, 21) * suite_tasks.eval_freq(env)
+    budget = steps or suite_tasks.SUITE[env]
+    evals = np.arange(1, budget // suite_tasks.eval_freq(env) + 1) * suite_tasks.eval_freq(env)
     results = np.linspace(finals / 2, finals, len(evals))[:, None].repeat(2, axis=1)
     np.savez(log / "evaluations.npz", timesteps=evals, results=results, ep_lengths=np.ones_like(results))
     lengths = [budget // 4] * 4
@@ -117,6 +118,23 @@ def test_the_report_of_two_tasks(tmp_path):
     assert "| Pendulum-v1 (100k) | - | - | - | -400 / -300 | -200 / -250 |" in (tmp_path / "seeds.md").read_text()
     for picture in ("curves.png", "wall_clock.png", "aggregates.png"):
         assert (tmp_path / picture).stat().st_size > 10_000
+
+
+def test_a_run_that_ended_at_the_budget_has_no_figure_at_the_long_runs_end(tmp_path):
+    # Hopper-v5's runs of ours go on to 3M steps; a "before" row that stopped at the 1M budget shows "-" at 3M, not
+    # its 1M evaluation again
+    env = "Hopper-v5"
+    _fake_run(tmp_path / env, env, "tocla", 0, 2000.0, steps=suite_tasks.run_steps(env))
+    _fake_run(tmp_path / env, env, "tocla_paper", 0, 800.0)
+    summary = suite_report(tmp_path, reps=100)
+    report = (tmp_path / "benchmark.md").read_text()
+    assert "evaluation at 3,000,000" in report
+    paper = next(line for line in report.splitlines() if line.startswith("| TOCLA (paper"))
+    curve = np.linspace(400.0, 800.0, 20)  # its 20 evaluations: at 100k, 500k and 1M the 2nd, 10th and 20th
+    assert paper.split(" | ")[2:6] == [f"{curve[1]:,.0f}", f"{curve[9]:,.0f}", "800", "-"]
+    figures = summary["tasks"][env]
+    assert math.isnan(figures["tocla_paper"]["evaluation"][3_000_000][0])
+    assert figures["tocla"]["evaluation"][3_000_000] == [2000.0]
 
 
 def test_the_aggregates_are_also_made_on_the_tasks_with_the_most_seeds(tmp_path):

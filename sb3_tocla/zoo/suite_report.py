@@ -127,6 +127,7 @@ def _runs(folder: Path, env: str, algo: str) -> list[dict[str, Any]]:
         _, lengths, times = comparison._read_monitor(monitors[0])
         run["seed"] = seed
         run["steps_per_s"] = float(record["steps_per_s"])
+        run["steps"] = int(record["steps"])
         run["eval_wall_s"] = wall_time_at(run["eval_steps"], np.cumsum(lengths), times)
         run["monitor_steps"], run["monitor_times"] = np.cumsum(lengths), times
         runs.append(run)
@@ -154,7 +155,11 @@ def _task_table(env: str, runs: dict[str, list[dict[str, Any]]]) -> tuple[list[s
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     figures: dict[str, Any] = {}
     for algo, algo_runs in runs.items():
-        finals = {b: [eval_at(r["eval_steps"], r["eval_returns"], b) for r in algo_runs] for b in budgets}
+        # a run that ended before a budget (a "before" row at the budget of a long-run task) has no figure there
+        finals = {
+            b: [eval_at(r["eval_steps"], r["eval_returns"], b) if b <= r["steps"] else math.nan for r in algo_runs]
+            for b in budgets
+        }
         steps_per_s = [r["steps_per_s"] for r in algo_runs]
         wall = [r["wall_time_s"] for r in algo_runs]
         figures[algo] = dict(
