@@ -61,7 +61,7 @@ WORKERS ?= 2
 SUITE := OMP_NUM_THREADS=1 $(BIN)/python -m sb3_tocla.zoo.comparison --suite --output results/benchmark
 benchmark: $(VENV)/.installed-benchmark
 	$(SUITE) --algos ac cacla fac tocla stream_ac --seeds $(SEEDS) --workers $(WORKERS)
-	$(SUITE) --algos ac_paper cacla_paper fac_paper tocla_paper --seeds 1 --workers $(WORKERS) --no-long-runs
+	$(SUITE) --algos ac_paper cacla_paper fac_paper tocla_paper --seeds 1 --workers $(WORKERS)
 	$(SUITE) --wall-clock --seeds $(SEEDS) --workers $(WORKERS)
 	$(MAKE) benchmark-report
 
