@@ -1,0 +1,5 @@
+!!python/object/apply:collections.OrderedDict
+- - - n_timesteps
+    - 1000000.0
+  - - policy
+    - MlpPolicy
