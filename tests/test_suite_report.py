@@ -121,8 +121,8 @@ def test_the_report_of_two_tasks(tmp_path):
 
 
 def test_a_run_that_ended_at_the_budget_has_no_figure_at_the_long_runs_end(tmp_path):
-    # Hopper-v5's runs of ours go on to 3M steps; a "before" row that stopped at the 1M budget shows "-" at 3M, not
-    # its 1M evaluation again
+    # Hopper-v5's runs of ours go on to 3M steps; a run beside them that stopped at the 1M budget shows "-" at 3M,
+    # not its 1M evaluation again
     env = "Hopper-v5"
     _fake_run(tmp_path / env, env, "tocla", 0, 2000.0, steps=suite_tasks.run_steps(env))
     _fake_run(tmp_path / env, env, "tocla_paper", 0, 800.0)

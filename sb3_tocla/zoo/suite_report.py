@@ -155,7 +155,7 @@ def _task_table(env: str, runs: dict[str, list[dict[str, Any]]]) -> tuple[list[s
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     figures: dict[str, Any] = {}
     for algo, algo_runs in runs.items():
-        # a run that ended before a budget (a "before" row at the budget of a long-run task) has no figure there
+        # a run that ended before a budget has no figure there (not its last evaluation again)
         finals = {
             b: [eval_at(r["eval_steps"], r["eval_returns"], b) if b <= r["steps"] else math.nan for r in algo_runs]
             for b in budgets
