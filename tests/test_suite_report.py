@@ -14,6 +14,7 @@ from sb3_tocla.zoo.suite_report import (
     eval_at,
     eval_within,
     headline_table,
+    machines_cell,
     normalised,
     seeds_table,
     suite_report,
@@ -232,7 +233,7 @@ def test_the_report_needs_a_finished_run(tmp_path):
         suite_report(tmp_path)
 
 
-def _fake_wall_clock_run(folder, env, algo, seed, seconds, steps_per_s):
+def _fake_wall_clock_run(folder, env, algo, seed, seconds, steps_per_s, machine=None):
     # an SB3 run stopped by its clock: 6 episodes of 5,000 steps, one every 5 s from 1 s on (its clock starts
     # with training, after its Monitor's), an evaluation at each end
     run = folder / "runs" / f"seed_{seed}" / algo
@@ -244,7 +245,8 @@ def _fake_wall_clock_run(folder, env, algo, seed, seconds, steps_per_s):
     rows = "".join(f"-1.0,5000,{(k + 1) * 5.0 + 1.0}\n" for k in range(6))
     (log / "0.monitor.csv").write_text('#{"t_start": 0, "env_id": "x"}\nr,l,t\n' + rows)
     record = {"algo": algo, "seed": seed, "env": env, "steps": 1_000_000, "seconds": seconds, "steps_run": 30_000}
-    (run / "run.json").write_text(json.dumps({**record, "wall_time_s": 31.0, "steps_per_s": steps_per_s}))
+    record.update(wall_time_s=31.0, steps_per_s=steps_per_s, **({"machine": {"cpu": machine}} if machine else {}))
+    (run / "run.json").write_text(json.dumps(record))
     (folder / "comparison.json").write_text(json.dumps({"env": env, "seconds": seconds}))
 
 
@@ -259,11 +261,28 @@ def test_the_report_sets_sb3s_wall_clock_runs_beside_ours_at_their_seconds(tmp_p
     assert "ran 30 s a run" in report
     # in 30 s ours reached 750,000 steps, its 15th evaluation (at 2 s an evaluation) the last within them
     within = [np.linspace(v / 2, v, 20)[14] for v in (3000.0, 4000.0)]
-    assert f"| TOCLA | 2 | {np.mean(within):,.0f} ± {np.std(within):,.0f} | 750,000 | 1,000 |" in report
+    row = f"| TOCLA | 2 | {np.mean(within):,.0f} ± {np.std(within):,.0f} | 750,000 | 1,000 | not recorded (0, 1) |"
+    assert row in report
     # SAC's last evaluations (600 and 601, the last at 31 s on its Monitor's clock, made within its own 30 s) and its
     # steps, from the Monitor
-    assert "| SAC | 2 | 600 ± 0 | 30,000 | 900 |" in report
+    assert "| SAC | 2 | 600 ± 0 | 30,000 | 900 | not recorded (0, 1) |" in report
+    assert "did not all run on one machine" not in report
     figures = summary["wall_clock"][env]
     assert figures["seconds"] == 30.0 and figures["sac"]["evaluation"] == [600.0, 601.0]
     assert figures["tocla"]["steps"] == [750_000.0, 750_000.0]
     assert (tmp_path / "wall_clock.png").stat().st_size > 10_000
+
+
+def test_the_wall_clock_table_says_when_its_runs_ran_on_different_machines(tmp_path):
+    env = "Hopper-v5"
+    for seed in (0, 1):
+        _fake_run(tmp_path / env, env, "tocla", seed, 2000.0, steps=1_000_000)
+        machine = "AMD EPYC" if seed == 1 else None  # seed 0 from before run.json recorded its machine
+        _fake_wall_clock_run(tmp_path / env / "wall-clock" / "ppo", env, "ppo", seed, 30.0, 300.0, machine=machine)
+    summary = suite_report(tmp_path, reps=100)
+    report = (tmp_path / "benchmark.md").read_text()
+    assert "| PPO | 2 | 600 ± 0 | 30,000 | 300 | not recorded (0); AMD EPYC (1) |" in report
+    assert "These runs did not all run on one machine (or some did not record it)" in report
+    assert summary["wall_clock"][env]["ppo"]["machines"] == [None, "AMD EPYC"]
+    runs = [{"seed": 3, "machine": "B"}, {"seed": 1, "machine": "A"}, {"seed": 4, "machine": "B"}]
+    assert machines_cell(runs) == "B (3, 4); A (1)"

@@ -29,6 +29,7 @@ __all__ = [
     "eval_at",
     "eval_within",
     "headline_table",
+    "machines_cell",
     "normalised",
     "seeds_table",
     "suite_report",
@@ -128,6 +129,7 @@ def _runs(folder: Path, env: str, algo: str) -> list[dict[str, Any]]:
         run["seed"] = seed
         run["steps_per_s"] = float(record["steps_per_s"])
         run["steps"] = int(record["steps"])
+        run["machine"] = record.get("machine", {}).get("cpu")  # None: a run from before run.json recorded it
         run["eval_wall_s"] = wall_time_at(run["eval_steps"], np.cumsum(lengths), times)
         run["monitor_steps"], run["monitor_times"] = np.cumsum(lengths), times
         runs.append(run)
@@ -201,7 +203,7 @@ def _wall_clock_table(
     # were stopped by their clock, which starts with training, a few seconds after their Monitor's: each of their
     # evaluations was made within their seconds, and their last one counts
     header = ["algorithm", "seeds", f"evaluation within {seconds:,.0f} s", f"steps in {seconds:,.0f} s (median)",
-              "steps/s (median)"]  # fmt: skip
+              "steps/s (median)", "machine (seeds)"]  # fmt: skip
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     figures: dict[str, Any] = {"seconds": seconds}
     for algo, algo_runs in {**ours, **sb3}.items():
@@ -212,11 +214,29 @@ def _wall_clock_table(
             for r in algo_runs
         ]
         rates = [r["steps_per_s"] for r in algo_runs]
-        figures[algo] = {"seeds": [r["seed"] for r in algo_runs], "evaluation": returns, "steps": steps}
+        machines = [r["machine"] for r in algo_runs]
+        figures[algo] = {"seeds": [r["seed"] for r in algo_runs], "evaluation": returns, "steps": steps, "machines": machines}
         cells = [comparison._label(algo), str(len(algo_runs)), _cell(returns)]
-        cells += [f"{np.median(steps):,.0f}", f"{np.median(rates):,.0f}"]
+        cells += [f"{np.median(steps):,.0f}", f"{np.median(rates):,.0f}", machines_cell(algo_runs)]
         lines.append("| " + " | ".join(cells) + " |")
+    if len({r["machine"] for algo_runs in {**ours, **sb3}.values() for r in algo_runs}) > 1:
+        note = "These runs did not all run on one machine (or some did not record it): their seconds compare machines too."
+        lines += ["", note]
     return lines, figures
+
+
+def machines_cell(runs: Sequence[dict[str, Any]]) -> str:
+    """
+    Which machine each run ran on, for a table's cell: ``AMD EPYC (2); not recorded (0, 1)``.
+
+    :param runs: the runs, each with its ``seed`` and ``machine`` (the CPU's model name, None where its run.json does
+        not record it)
+    :return: each machine with its seeds, in the order of the runs
+    """
+    seeds: dict[str, list[str]] = {}
+    for run in runs:
+        seeds.setdefault(run["machine"] or "not recorded", []).append(str(run["seed"]))
+    return "; ".join(f"{machine} ({', '.join(s)})" for machine, s in seeds.items())
 
 
 def _steps(steps: int) -> str:
