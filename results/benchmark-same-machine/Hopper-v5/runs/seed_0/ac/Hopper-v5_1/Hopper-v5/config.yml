@@ -1,0 +1,9 @@
+!!python/object/apply:collections.OrderedDict
+- - - env_wrapper
+    - - sb3_contrib.common.wrappers.TimeFeatureWrapper
+  - - n_timesteps
+    - 3000000.0
+  - - policy
+    - MlpPolicy
+  - - recipe
+    - streaming
