@@ -28,7 +28,8 @@ def test_discrete_action_space_refused(algo):
         (dict(exploration_std_min=-1.0), "exploration_std_min"),
         (dict(exploration_decay=0.0), "exploration_decay"),
         (dict(exploration_decay=1.5), "exploration_decay"),
-        (dict(policy="CnnPolicy"), "policy must be one of"),
+        (dict(policy="CnnPolicy"), "only 'MlpPolicy'"),
+        (dict(policy="TD3Policy"), "policy must be one of"),
         (dict(policy=th.nn.Linear), "policy must be"),
         (dict(actor_learning_rate=float("inf")), "actor_learning_rate"),
         (dict(critic_learning_rate=True), "critic_learning_rate"),
@@ -56,7 +57,7 @@ def test_discrete_action_space_refused(algo):
         (dict(policy_kwargs=dict(net_arch=[8.5])), "net_arch"),
         (dict(policy_kwargs=dict(net_arch="64,64")), "net_arch"),
         (dict(policy_kwargs=dict(net_arch=dict(pi=[8], vf=[0]))), "net_arch"),
-        (dict(policy_kwargs=dict(net_arch=dict(pi=[8]))), "net_arch"),
+        (dict(policy_kwargs=dict(net_arch=dict(pi=[8], qf=[8]))), "net_arch"),
         (dict(policy_kwargs=dict(activation_fn="relu")), "activation_fn"),
         (dict(policy_kwargs=dict(activation_fn=th.relu)), "activation_fn"),
         (dict(policy_kwargs=dict(optimizer_class="Adam")), "optimizer_class"),
@@ -98,9 +99,9 @@ def test_bad_forward_td_parameters(algo, kwargs, match):
 @pytest.mark.parametrize("space", [
     gym.spaces.Box(-np.inf, np.inf, shape=(1,), dtype=np.float32),
     gym.spaces.Box(np.array([-1.0, -np.inf], dtype=np.float32), np.ones(2, dtype=np.float32)),
-    gym.spaces.Box(-1.0, 1.0, shape=(2, 3), dtype=np.float32),
+    gym.spaces.Box(np.array([[-1.0, -np.inf]], dtype=np.float32), np.ones((1, 2), dtype=np.float32)),
 ])  # fmt: skip
-def test_unbounded_or_multidimensional_action_space_refused(space):
+def test_unbounded_action_space_refused(space):
     env = MoveToTarget()
     env.action_space = space
     # SB3's BaseAlgorithm refuses infinite bounds first (an AssertionError), ours the rest

@@ -13,6 +13,7 @@ from gymnasium import spaces
 from stable_baselines3.common.type_aliases import Schedule
 
 __all__ = [
+    "FLATTEN_ADVICE",
     "check_bool",
     "check_integer",
     "check_learning_rate",
@@ -24,23 +25,34 @@ __all__ = [
 ]
 
 
+#: what to do with a Dict observation space, for the messages that refuse one
+FLATTEN_ADVICE = (
+    "Dict (and other nested) observation spaces are not supported: the networks take one flat vector. Flatten the "
+    "observations with gymnasium.wrappers.FlattenObservation(env) and use 'MlpPolicy'"
+)
+
+
 def check_spaces(algorithm: str, observation_space: spaces.Space, action_space: spaces.Space) -> None:
     """
-    Refuse spaces the algorithms cannot learn with: both must be flat Boxes (shape (n,), any n), the action
-    Box with finite bounds (the actor's mean is squashed into them, and its head is a flat vector).
+    Refuse spaces the algorithms cannot learn with: the observation space must be a flat Box (shape
+    (n,), any n), the action space a Box with finite bounds (the actor's mean is squashed into them),
+    of any shape (the networks see it flattened, as SAC's do).
 
     :param algorithm: the algorithm's name, for the message
     :param observation_space: the env's observation space
     :param action_space: the env's action space
     """
+    if isinstance(observation_space, (spaces.Dict, spaces.Tuple)):
+        raise ValueError(f"{algorithm}: {FLATTEN_ADVICE}; got {observation_space}")
     if not isinstance(action_space, spaces.Box):
         raise ValueError(f"{algorithm} needs a continuous action space (gymnasium.spaces.Box), got {action_space}")
-    if len(action_space.shape) != 1 or not np.all(np.isfinite(action_space.low) & np.isfinite(action_space.high)):
-        raise ValueError(
-            f"{algorithm} needs a flat Box action space (shape (n,), any n) with finite bounds, got {action_space}"
-        )
+    if not np.all(np.isfinite(action_space.low) & np.isfinite(action_space.high)):
+        raise ValueError(f"{algorithm} needs a Box action space with finite bounds, got {action_space}")
     if not (isinstance(observation_space, spaces.Box) and len(observation_space.shape) == 1):
-        raise ValueError(f"{algorithm} needs a flat Box observation space (shape (n,), any n), got {observation_space}")
+        raise ValueError(
+            f"{algorithm} needs a flat Box observation space (shape (n,), any n), got {observation_space}: for a Box "
+            "of another shape, flatten it with gymnasium.wrappers.FlattenObservation(env)"
+        )
 
 
 def _is_number(value: object) -> bool:

@@ -17,6 +17,7 @@ import os
 import pathlib
 import sys
 import time
+import warnings
 from collections import deque
 from collections.abc import Iterable, Iterator, Sequence
 from typing import Any, ClassVar, Protocol, TypeVar
@@ -28,8 +29,10 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import FloatSchedule, safe_mean
+from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_tocla.common.checks import (
+    FLATTEN_ADVICE,
     check_bool,
     check_integer,
     check_learning_rate,
@@ -40,6 +43,7 @@ from sb3_tocla.common.checks import (
 )
 from sb3_tocla.common.learners import DivergenceError, Learner, ObGDLearner, make_learner
 from sb3_tocla.common.normalization import ReturnScaler
+from sb3_tocla.common.obgd import ObGD
 from sb3_tocla.common.policies import MAX_SCALED_BOUND, OBSERVATION_NORMALIZATIONS, OnlineActorCriticPolicy
 from sb3_tocla.common.recipes import recipe_policy_kwargs, recipe_settings
 
@@ -56,6 +60,26 @@ class ReturnEstimator(Protocol):
     def reset(self) -> None: ...
 
     def step(self, reward: float, next_value: float, terminated: bool, truncated: bool) -> list[tuple[int, float]]: ...
+
+
+def _both_learning_rates(name: str, overrides: dict[str, Any] | None) -> dict[str, Any]:
+    """
+    ``overrides`` (load's ``custom_objects`` or keyword arguments) with SB3's one ``learning_rate``
+    given to both networks, where their own names do not give them a rate.
+
+    :param name: which argument ``overrides`` is, for the message
+    :param overrides: the attributes to replace, by name
+    :return: a new dict
+    """
+    overrides = dict(overrides or {})
+    if "learning_rate" in overrides:
+        check_learning_rate(f"{name}['learning_rate']", overrides["learning_rate"])
+        for own in ("actor_learning_rate", "critic_learning_rate"):
+            overrides.setdefault(own, overrides["learning_rate"])
+    for own in ("actor_learning_rate", "critic_learning_rate"):
+        if own in overrides:
+            check_learning_rate(f"{name}[{own!r}]", overrides[own])
+    return overrides
 
 
 @contextlib.contextmanager
@@ -154,6 +178,7 @@ class OnlineActorCritic(BaseAlgorithm):
         # the arguments left at None take the recipe's values (the paper's without one)
         self.recipe = recipe
         self._settings = recipe_settings(recipe, self._paper_defaults)
+        learning_rates_given = actor_learning_rate is not None and critic_learning_rate is not None
         actor_learning_rate = self._setting("actor_learning_rate", actor_learning_rate)
         critic_learning_rate = self._setting("critic_learning_rate", critic_learning_rate)
         exploration_std = self._setting("exploration_std", exploration_std)
@@ -162,6 +187,8 @@ class OnlineActorCritic(BaseAlgorithm):
         exploration_decay_per = self._setting("exploration_decay_per", exploration_decay_per)
         normalize_observations = self._setting("normalize_observations", normalize_observations)
         scale_rewards = self._setting("scale_rewards", scale_rewards)
+        if policy in ("MultiInputPolicy", "CnnPolicy"):
+            raise ValueError(f"{type(self).__name__} has no {policy!r}, only 'MlpPolicy': {FLATTEN_ADVICE}")
         if isinstance(policy, str) and policy not in self.policy_aliases:
             raise ValueError(f"policy must be one of {sorted(self.policy_aliases)} or a policy class, got {policy!r}")
         if not isinstance(policy, str) and not (isinstance(policy, type) and issubclass(policy, OnlineActorCriticPolicy)):
@@ -197,6 +224,19 @@ class OnlineActorCritic(BaseAlgorithm):
         if policy_kwargs is not None and not isinstance(policy_kwargs, dict):
             raise ValueError(f"policy_kwargs must be None or a dict, got {policy_kwargs!r}")
         policy_kwargs = recipe_policy_kwargs(recipe, self._actor_learns_from == "sampled", policy_kwargs)
+        optimizer_class = (policy_kwargs or {}).get("optimizer_class")
+        if (
+            recipe is not None
+            and not learning_rates_given
+            and isinstance(optimizer_class, type)
+            and not issubclass(optimizer_class, ObGD)
+        ):
+            warnings.warn(
+                f"recipe={recipe!r} with optimizer_class={optimizer_class.__name__}: the recipe's learning rates "
+                f"(actor {actor_learning_rate}, critic {critic_learning_rate}) are ObGD's step sizes; give "
+                "actor_learning_rate and critic_learning_rate for this optimiser",
+                stacklevel=3,
+            )
         super().__init__(
             policy=policy,
             env=env,
@@ -209,8 +249,6 @@ class OnlineActorCritic(BaseAlgorithm):
             support_multi_env=True,
             seed=seed,
         )
-        if self.env is not None:
-            check_spaces(type(self).__name__, self.observation_space, self.action_space)
 
         self.actor_learning_rate = actor_learning_rate
         self.critic_learning_rate = critic_learning_rate
@@ -364,6 +402,22 @@ class OnlineActorCritic(BaseAlgorithm):
         if self.exploration_stds is not None:
             self.policy.exploration_std = float(self.exploration_stds[0])
 
+    @classmethod
+    def _wrap_env(cls, env: GymEnv, verbose: int = 0, monitor_wrapper: bool = True) -> VecEnv:  # type: ignore[override]
+        """
+        SB3's wrapping of an env (``Monitor``, ``DummyVecEnv``), then :func:`check_spaces`: an env the
+        algorithms cannot learn is refused here, before SB3's own checks give advice that does not apply
+        (``MultiInputPolicy`` for a Dict observation space).
+
+        :param env: the env
+        :param verbose: verbosity level
+        :param monitor_wrapper: whether to wrap a gymnasium env in a ``Monitor``
+        :return: the vectorised env
+        """
+        vec_env = BaseAlgorithm._wrap_env(env, verbose, monitor_wrapper)
+        check_spaces(cls.__name__, vec_env.observation_space, vec_env.action_space)
+        return vec_env
+
     def set_random_seed(self, seed: int | None = None) -> None:
         """
         Seed python, numpy, torch, the action space, the env and the exploration noise.
@@ -394,14 +448,27 @@ class OnlineActorCritic(BaseAlgorithm):
         :param path: the zip file (or a file-like object)
         :param env: the environment to run the loaded model on (None: only predict)
         :param device: the device of the model
-        :param custom_objects: objects to use instead of those in the file, by name
+        :param custom_objects: objects to use instead of those in the file, by name; ``learning_rate``
+            (SB3's one rate) sets both ``actor_learning_rate`` and ``critic_learning_rate``, except one
+            given by its own name
         :param print_system_info: print the system info of the file and of this machine
         :param force_reset: reset the environment before the next ``learn()``
-        :param kwargs: attributes to change when loading
-        :return: the model
+        :param kwargs: attributes to change when loading (``learning_rate`` as in ``custom_objects``)
+        :return: the model, its optimisers at the (new) learning rates
         """
         check_saved_by(path, cls.__name__)
-        return super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
+        custom_objects = _both_learning_rates("custom_objects", custom_objects)
+        kwargs = _both_learning_rates("kwargs", kwargs)
+        model = super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
+        # the optimisers' states came from the file with its rates: those of the schedules now apply
+        progress = model._current_progress_remaining
+        for optimizer, schedule in (
+            (model.policy.actor_optimizer, model.actor_lr_schedule),
+            (model.policy.critic_optimizer, model.critic_lr_schedule),
+        ):
+            for group in optimizer.param_groups:
+                group["lr"] = schedule(progress)
+        return model
 
     def _setup_learn(
         self,

@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, FlattenExtractor
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
+from stable_baselines3.common.utils import ConstantSchedule
 from torch import nn
 
 from sb3_tocla.common.normalization import CLIP, EPSILON, RunningMoments
@@ -18,6 +21,7 @@ __all__ = [
     "MAX_SCALED_BOUND",
     "OBSERVATION_NORMALIZATIONS",
     "OnlineActorCriticPolicy",
+    "network_widths",
     "observation_scaling",
     "sparse_init_",
 ]
@@ -58,10 +62,61 @@ def observation_scaling(low: np.ndarray, high: np.ndarray) -> tuple[np.ndarray, 
     return scale, offset, scaled
 
 
+#: the hidden layers of both networks when ``net_arch`` is None
+DEFAULT_NET_ARCH = (400, 300)
+
+
+def _is_width_list(widths: object) -> bool:
+    return isinstance(widths, (list, tuple)) and all(
+        isinstance(w, (int, np.integer)) and not isinstance(w, (bool, np.bool_)) and w >= 1 for w in widths
+    )
+
+
+def network_widths(net_arch: list[int] | dict[str, list[int]] | list[dict[str, list[int]]] | None) -> dict[str, list[int]]:
+    """
+    The hidden layer widths of the actor (``pi``) and the critic (``vf``), from ``net_arch`` in SB3's forms.
+
+    As in SB3's actor-critic policies: one list is the hidden layers of both networks; a dict gives each
+    its own, and a network the dict leaves out has no hidden layer (``dict(pi=[8])``: a linear critic);
+    the old form ``[dict(pi=[...], vf=[...])]`` is read as its dict, with SB3's deprecation warning.
+
+    :param net_arch: None (400-300 for both), a list of widths, ``dict(pi=[...], vf=[...])`` (either
+        key may be left out), or a one-element list holding such a dict
+    :return: ``dict(pi=[...], vf=[...])`` of plain ints
+    """
+    if net_arch is None:
+        return dict(pi=list(DEFAULT_NET_ARCH), vf=list(DEFAULT_NET_ARCH))
+    arch: object = net_arch
+    if isinstance(arch, list) and len(arch) == 1 and isinstance(arch[0], dict):
+        warnings.warn(
+            "As shared layers in the mlp_extractor are removed since SB3 v1.8.0, you should now pass directly a "
+            "dictionary and not a list (net_arch=dict(pi=..., vf=...) instead of net_arch=[dict(pi=..., vf=...)])",
+            stacklevel=3,
+        )
+        arch = arch[0]
+    if _is_width_list(arch):
+        widths = dict(pi=list(arch), vf=list(arch))  # type: ignore[call-overload]
+    elif isinstance(arch, dict) and set(arch) <= {"pi", "vf"} and all(_is_width_list(w) for w in arch.values()):
+        widths = dict(pi=list(arch.get("pi", [])), vf=list(arch.get("vf", [])))
+    else:
+        raise ValueError(
+            "net_arch must be a list of hidden layer widths (integers >= 1) for both networks, or dict(pi=[...], vf=[...]) "
+            "with such a list for the actor (pi) and the critic, the state value (vf), either left out for no hidden "
+            f"layer; got {net_arch!r}"
+        )
+    return {name: [int(w) for w in layer_widths] for name, layer_widths in widths.items()}
+
+
 def _mlp(
-    in_dim: int, hidden: list[int], out_dim: int, activation_fn: type[nn.Module], layer_norm: bool = False
+    in_dim: int,
+    hidden: list[int],
+    out_dim: int,
+    activation_fn: type[nn.Module],
+    layer_norm: bool = False,
+    features_extractor: nn.Module | None = None,
 ) -> nn.Sequential:
-    layers: list[nn.Module] = []
+    # a features extractor is the network's first module: every forward pass and optimiser step sees it
+    layers: list[nn.Module] = [] if features_extractor is None else [features_extractor]
     for width in hidden:
         layers.append(nn.Linear(in_dim, width))
         if layer_norm:
@@ -104,7 +159,8 @@ class OnlineActorCriticPolicy(BasePolicy):
     :param action_space: action space (a ``Box`` with finite bounds)
     :param actor_lr_schedule: learning-rate schedule of the actor
     :param critic_lr_schedule: learning-rate schedule of the critic
-    :param net_arch: hidden layer widths, ``dict(pi=[...], vf=[...])``, or one list for both
+    :param net_arch: hidden layer widths in SB3's forms (:func:`network_widths`): one list for both
+        networks, or ``dict(pi=[...], vf=[...])`` (a network left out has no hidden layer); None: 400-300
     :param activation_fn: activation function between hidden layers
     :param normalize_observations: how observations are mapped to the networks' input: True or
         ``"bounds"``, each dimension with real bounds (finite, distinct, within
@@ -134,6 +190,13 @@ class OnlineActorCriticPolicy(BasePolicy):
         saturate)
     :param critic_optimizer_kwargs: keyword arguments of the critic's optimiser that differ from
         ``optimizer_kwargs`` (for example ObGD's ``kappa``)
+    :param features_extractor_class: SB3's features extractor between the (scaled) observation and the
+        networks: ``FlattenExtractor`` (the default: the flat observation itself), or a
+        ``BaseFeaturesExtractor`` subclass, of which the actor and the critic each get their own
+        instance, trained with that network (the networks then train with autograd, not the compiled kernels)
+    :param features_extractor_kwargs: keyword arguments of the features extractor
+    :param normalize_images: SB3's image scaling; the observations are flat Boxes, never images, so
+        it changes nothing (accepted so that SB3's saved policies load)
     """
 
     def __init__(
@@ -154,6 +217,9 @@ class OnlineActorCriticPolicy(BasePolicy):
         learn_std: bool = False,
         squash_mean: bool = True,
         critic_optimizer_kwargs: dict[str, Any] | None = None,
+        features_extractor_class: type[BaseFeaturesExtractor] = FlattenExtractor,
+        features_extractor_kwargs: dict[str, Any] | None = None,
+        normalize_images: bool = False,
     ) -> None:
         if not isinstance(observation_space, spaces.Box) or len(observation_space.shape) != 1:
             raise ValueError(f"observation_space must be a flat Box (shape (n,)), got {observation_space}")
@@ -167,30 +233,23 @@ class OnlineActorCriticPolicy(BasePolicy):
             optimizer_kwargs.setdefault("eps", DEFAULT_ADAM_EPS)
             if "fused" not in optimizer_kwargs and "foreach" not in optimizer_kwargs:
                 optimizer_kwargs["fused"] = True  # torch refuses fused together with foreach
+        if not (isinstance(features_extractor_class, type) and issubclass(features_extractor_class, BaseFeaturesExtractor)):
+            raise ValueError(
+                "features_extractor_class must be SB3's FlattenExtractor (the default) or another subclass of "
+                f"stable_baselines3.common.torch_layers.BaseFeaturesExtractor, got {features_extractor_class!r}"
+            )
+        if features_extractor_kwargs is not None and not isinstance(features_extractor_kwargs, dict):
+            raise ValueError(f"features_extractor_kwargs must be None or a dict, got {features_extractor_kwargs!r}")
         super().__init__(
             observation_space,
             action_space,
+            features_extractor_class=features_extractor_class,
+            features_extractor_kwargs=features_extractor_kwargs,
             optimizer_class=optimizer_class,
             optimizer_kwargs=optimizer_kwargs,
-            normalize_images=False,
+            normalize_images=normalize_images,
         )
-        if net_arch is None:
-            net_arch = dict(pi=[400, 300], vf=[400, 300])
-        if isinstance(net_arch, (list, tuple)):
-            net_arch = dict(pi=list(net_arch), vf=list(net_arch))
-        if (
-            not isinstance(net_arch, dict)
-            or set(net_arch) != {"pi", "vf"}
-            or not all(
-                isinstance(widths, (list, tuple))
-                and all(isinstance(w, (int, np.integer)) and not isinstance(w, bool) and w >= 1 for w in widths)
-                for widths in net_arch.values()
-            )
-        ):
-            raise ValueError(
-                "net_arch must be a list of hidden layer widths (integers >= 1) or dict(pi=[...], vf=[...]) of "
-                f"two such lists, got {net_arch!r}"
-            )
+        net_arch = network_widths(net_arch)
         if not (isinstance(activation_fn, type) and issubclass(activation_fn, nn.Module)):
             raise ValueError(f"activation_fn must be a torch.nn.Module class such as torch.nn.ReLU, got {activation_fn!r}")
         if not (isinstance(optimizer_class, type) and issubclass(optimizer_class, th.optim.Optimizer)):
@@ -229,12 +288,19 @@ class OnlineActorCriticPolicy(BasePolicy):
 
         obs_dim = int(observation_space.shape[0])
         act_dim = int(np.prod(action_space.shape))
-        self.actor = _mlp(obs_dim, net_arch["pi"], act_dim, activation_fn, self.layer_norm)
-        self.critic = _mlp(obs_dim, net_arch["vf"], 1, activation_fn, self.layer_norm)
+        # the flat observation needs no extractor; any other extractor is built once per network
+        extractors = [None, None]
+        if features_extractor_class is not FlattenExtractor:
+            extractors = [self.make_features_extractor() for _ in range(2)]
+        in_dim = obs_dim if extractors[0] is None else int(extractors[0].features_dim)
+        self.actor = _mlp(in_dim, net_arch["pi"], act_dim, activation_fn, self.layer_norm, extractors[0])
+        self.critic = _mlp(in_dim, net_arch["vf"], 1, activation_fn, self.layer_norm, extractors[1])
         #: the standard deviation head, on the actor's last hidden layer (None: the std is scheduled)
-        self.actor_std = nn.Linear(net_arch["pi"][-1] if net_arch["pi"] else obs_dim, act_dim) if self.learn_std else None
+        self.actor_std = nn.Linear(net_arch["pi"][-1] if net_arch["pi"] else in_dim, act_dim) if self.learn_std else None
+        extractor_modules = {id(m) for e in extractors if e is not None for m in e.modules()}
         for module in self.modules():
-            if isinstance(module, nn.Linear):
+            # an extractor keeps its own initialisation
+            if isinstance(module, nn.Linear) and id(module) not in extractor_modules:
                 if init_sparsity is None:
                     nn.init.xavier_uniform_(module.weight)
                 else:
@@ -257,10 +323,13 @@ class OnlineActorCriticPolicy(BasePolicy):
             self.register_buffer("obs_mean", th.zeros(obs_dim, dtype=th.float64))
             self.register_buffer("obs_var", th.ones(obs_dim, dtype=th.float64))
             self.register_buffer("obs_count", th.tensor(1e-4, dtype=th.float64))
-        self.register_buffer("action_low", th.as_tensor(action_space.low, dtype=th.float32), persistent=False)
-        half_range = (action_space.high.astype(np.float64) - action_space.low) / 2.0
+        # flat, as the actor's output: an action Box of another shape is flattened for the networks, and
+        # predict() and the loop reshape the actions to it for the env (as SAC and TD3 do)
+        low, high = action_space.low.ravel(), action_space.high.ravel()
+        self.register_buffer("action_low", th.as_tensor(low, dtype=th.float32), persistent=False)
+        half_range = (high.astype(np.float64) - low) / 2.0
         self.register_buffer("action_half_range", th.as_tensor(half_range, dtype=th.float32), persistent=False)
-        self.register_buffer("action_high", th.as_tensor(action_space.high, dtype=th.float32), persistent=False)
+        self.register_buffer("action_high", th.as_tensor(high, dtype=th.float32), persistent=False)
 
         actor_parameters = list(self.actor.parameters())
         if self.actor_std is not None:
@@ -288,8 +357,12 @@ class OnlineActorCriticPolicy(BasePolicy):
                 learn_std=self.learn_std,
                 squash_mean=self.squash_mean,
                 critic_optimizer_kwargs=self.critic_optimizer_kwargs,
-                actor_lr_schedule=self._dummy_schedule,
-                critic_lr_schedule=self._dummy_schedule,
+                features_extractor_class=self.features_extractor_class,
+                features_extractor_kwargs=self.features_extractor_kwargs,
+                # the optimisers' current rates (not SB3's placeholder 0, which ObGD refuses): a policy
+                # saved on its own and loaded has the step sizes it had
+                actor_lr_schedule=ConstantSchedule(float(self.actor_optimizer.param_groups[0]["lr"])),
+                critic_lr_schedule=ConstantSchedule(float(self.critic_optimizer.param_groups[0]["lr"])),
             )
         )
         return data

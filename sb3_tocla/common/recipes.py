@@ -82,10 +82,12 @@ def recipe_policy_kwargs(recipe: str | None, learn_std: bool, policy_kwargs: dic
     :param recipe: None or ``"streaming"``
     :param learn_std: whether the algorithm learns sigma by the policy gradient (AC, FAC, StreamAC)
     :param policy_kwargs: the user's ``policy_kwargs``
-    :return: the merged keyword arguments (the user's own, unchanged, without a recipe)
+    :return: the merged keyword arguments (the user's own, unchanged, without a recipe); where the
+        user names an optimiser other than ObGD, the recipe's ObGD arguments (``kappa``) are left out
     """
     if recipe != "streaming":
         return policy_kwargs
+    user = policy_kwargs or {}
     streaming: dict[str, Any] = dict(
         net_arch=[128, 128],
         activation_fn=nn.LeakyReLU,
@@ -97,4 +99,8 @@ def recipe_policy_kwargs(recipe: str | None, learn_std: bool, policy_kwargs: dic
         learn_std=learn_std,
         squash_mean=False,
     )
-    return {**streaming, **(policy_kwargs or {})}
+    optimizer_class = user.get("optimizer_class", ObGD)
+    if not (isinstance(optimizer_class, type) and issubclass(optimizer_class, ObGD)):
+        # kappa is ObGD's: another optimiser gets its own defaults, or the arguments the user gives it
+        del streaming["optimizer_kwargs"], streaming["critic_optimizer_kwargs"]
+    return {**streaming, **user}

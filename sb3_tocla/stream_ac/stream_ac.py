@@ -81,6 +81,13 @@ class StreamAC(AC):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ) -> None:
+        optimizer_class = (policy_kwargs or {}).get("optimizer_class", ObGD) if isinstance(policy_kwargs, dict) else ObGD
+        if not (isinstance(optimizer_class, type) and issubclass(optimizer_class, ObGD)):
+            raise ValueError(
+                "StreamAC's eligibility traces need the ObGD step: policy_kwargs optimizer_class must be ObGD (the "
+                f"default; leave it out), got {optimizer_class!r} (AC with recipe='streaming' takes another optimiser, "
+                "without traces)"
+            )
         super().__init__(
             policy,
             env,
