@@ -29,6 +29,8 @@ from typing import Any
 
 import numpy as np
 
+from gega.checks import is_integer, is_real
+
 __all__ = ["Checkpoint", "CheckpointMismatchError", "CheckpointWarning", "read"]
 
 FORMAT = 1
@@ -60,16 +62,12 @@ def _jsonable(value: Any) -> Any:
 # ---- the shape of each record ------------------------------------------------------------------
 
 
-def _is_number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
-
-
 def _is_index(value: Any) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool) and value >= 0
+    return is_integer(value) and value >= 0
 
 
 def _is_genome(value: Any) -> bool:
-    return isinstance(value, dict) and all(isinstance(k, str) and _is_number(v) for k, v in value.items())
+    return isinstance(value, dict) and all(isinstance(k, str) and is_real(v) for k, v in value.items())
 
 
 # per record type: each key it must have, or may have (older checkpoints have no genome, stop_at or
@@ -77,8 +75,8 @@ def _is_genome(value: Any) -> bool:
 _Field = tuple[Callable[[Any], bool], str]
 _ANY: _Field = (lambda v: True, "anything")
 _INDEX: _Field = (_is_index, "an integer >= 0")
-_NUMBER: _Field = (_is_number, "a number")
-_OPTIONAL_NUMBER: _Field = (lambda v: v is None or _is_number(v), "a number or null")
+_NUMBER: _Field = (is_real, "a number")
+_OPTIONAL_NUMBER: _Field = (lambda v: v is None or is_real(v), "a number or null")
 _OPTIONAL_TEXT: _Field = (lambda v: v is None or isinstance(v, str), "a string or null")
 _GENOME: _Field = (_is_genome, "an object of gene name: number")
 _FLAG: _Field = (lambda v: isinstance(v, bool), "true or false")
@@ -107,7 +105,7 @@ def _record_problem(record: Any) -> str | None:
     for key, (test, allowed) in {**_REQUIRED[kind], **_OPTIONAL[kind]}.items():
         if key in record and not test(record[key]):
             return f"a {kind} record whose {key!r} is {record[key]!r}, not {allowed}"
-    if record.get("pruned") and not _is_number(record.get("stop_at")):
+    if record.get("pruned") and not is_real(record.get("stop_at")):
         # a pruned record answers a request only through the stop_at its bound was proven against
         return f"a pruned {kind} record with no stop_at"
     return None

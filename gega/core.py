@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from gega.checks import check_flag, check_integer, check_real, is_integer
 from gega.genes import Gene
 
 __all__ = ["GEGA", "Candidate"]
@@ -83,14 +84,16 @@ class GEGA:
     :param genes: the genes, one per hyper-parameter
     :param population_size: P, >= 2 and > ``tournament_size`` is not required, but >= it
     :param generations: T_max, the number of children (generations) at most
-    :param minimise: minimise the fitness (True) or maximise it
+    :param minimise: minimise the fitness (True) or maximise it (False); nothing else is read as either
     :param tournament_size: members drawn for each tournament (the paper: 4)
     :param threshold: T_threshold: the run may stop early once the best fitness reaches it
         (None: never stop early)
     :param termination_generations: T_gen: with the threshold reached, stop after this many
         generations without an improvement of the best fitness
     :param batch: children bred and evaluated together per round (1: the paper's loop)
-    :param seed: seed of the GA's random generator (None: a random one, recorded in ``seed``)
+    :param seed: seed of the GA's random generator, an integer >= 0 (None: a random one, recorded in ``seed``)
+
+    The integers may be numpy's (``np.int64``), not bools; a bad value raises a ``ValueError`` naming its parameter.
     """
 
     def __init__(
@@ -110,29 +113,31 @@ class GEGA:
             raise ValueError("genes must be a non-empty list of gega.Gene")
         if len({g.name for g in genes}) != len(genes):
             raise ValueError(f"gene names must be unique, got {[g.name for g in genes]}")
-        if not isinstance(tournament_size, int) or tournament_size < 1:
-            raise ValueError(f"tournament_size must be an integer >= 1, got {tournament_size!r}")
-        if not isinstance(population_size, int) or population_size < max(2, tournament_size):
-            raise ValueError(
-                f"population_size must be an integer >= 2 and >= tournament_size ({tournament_size}), got {population_size!r}"
-            )
-        if not isinstance(generations, int) or generations < 0:
-            raise ValueError(f"generations must be an integer >= 0, got {generations!r}")
-        if not isinstance(termination_generations, int) or termination_generations < 0:
-            raise ValueError(f"termination_generations must be an integer >= 0, got {termination_generations!r}")
-        if not isinstance(batch, int) or batch < 1:
-            raise ValueError(f"batch must be an integer >= 1, got {batch!r}")
-        if threshold is not None and not math.isfinite(threshold):
-            raise ValueError(f"threshold must be a finite number or None, got {threshold!r}")
+        tournament_size = check_integer("tournament_size", tournament_size, 1)
+        population_size = check_integer(
+            "population_size",
+            population_size,
+            max(2, tournament_size),
+            f"an integer >= 2 and >= tournament_size ({tournament_size})",
+        )
+        generations = check_integer("generations", generations, 0)
+        termination_generations = check_integer("termination_generations", termination_generations, 0)
+        batch = check_integer("batch", batch, 1)
+        minimise = check_flag("minimise", minimise)
+        if threshold is not None:
+            threshold = check_real("threshold", threshold, "a finite number or None", finite=True)
+        if seed is not None:
+            # numpy's own refusal of a negative seed names no parameter
+            seed = check_integer("seed", seed, 0, "an integer >= 0, or None for a random one")
         self.genes = genes
         self.population_size = population_size
         self.generations = generations
-        self.minimise = bool(minimise)
+        self.minimise = minimise
         self.tournament_size = tournament_size
         self.threshold = threshold
         self.termination_generations = termination_generations
         self.batch = batch
-        self.seed = int(np.random.SeedSequence().entropy % 2**63) if seed is None else int(seed)
+        self.seed = int(np.random.SeedSequence().entropy % 2**63) if seed is None else seed
         self.reset()
 
     def reset(self) -> None:
@@ -266,8 +271,15 @@ class GEGA:
             itself no better than the candidate's ``stop_at`` (not for a candidate asked again
             with ``pruned`` True: that one needs its true fitness)
         """
+        # a negative index would silently tell a candidate counted from the end
+        if not is_integer(index) or not 0 <= index < len(self.candidates):
+            raise ValueError(
+                f"index must be the index of a candidate handed out (0 to {len(self.candidates) - 1}), got {index!r}"
+            )
+        index = int(index)
+        fitness = float(check_real("fitness", fitness))
+        pruned = check_flag("pruned", pruned)
         candidate = self.candidates[index]
-        fitness = float(fitness)
         if index in self._completing:
             if pruned:
                 raise ValueError(f"candidate {index} was asked for its true fitness, not a bound")

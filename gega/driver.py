@@ -23,8 +23,9 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 from gega.checkpoint import Checkpoint, read
+from gega.checks import check_flag, check_integer, check_real, is_real
 from gega.core import GEGA, Candidate
-from gega.fitness import FitnessByApproximation, Pruned, PruningError, as_fitness, check_fitness, is_real, run_seed
+from gega.fitness import FitnessByApproximation, Pruned, PruningError, as_fitness, check_fitness, run_seed
 from gega.peers import Peers, peers_key
 
 __all__ = ["Result", "load_result", "run"]
@@ -311,12 +312,16 @@ def run(
     """
     if ga.candidates:
         raise ValueError("run() needs a GA that has not started (ga.candidates is not empty)")
-    if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
-        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
-    if timeout is not None and not (
-        isinstance(timeout, (int, float)) and not isinstance(timeout, bool) and 0 < timeout < math.inf
-    ):
-        raise ValueError(f"timeout must be a number of seconds > 0, or None for no limit, got {timeout!r}")
+    workers = check_integer("workers", workers, 1)
+    if timeout is not None:
+        allowed = "a number of seconds > 0, or None for no limit"
+        timeout = check_real("timeout", timeout, allowed, finite=True)  # numpy's as Python's, for the messages
+        if not timeout > 0:
+            raise ValueError(f"timeout must be {allowed}, got {timeout!r}")
+    # a flag read by its truth value would take "no" for yes
+    resume = check_flag("resume", resume)
+    prune = check_flag("prune", prune)
+    share_bounds = check_flag("share_bounds", share_bounds)
     if resume and checkpoint is None:
         raise ValueError("resume=True needs a checkpoint path")
     try:

@@ -9,6 +9,8 @@ from typing import Any
 
 import numpy as np
 
+from gega.checks import check_flag, check_integer, is_real
+
 __all__ = ["FitnessByApproximation", "Pruned", "PruningError", "as_fitness", "run_seed"]
 
 
@@ -79,8 +81,8 @@ class FitnessByApproximation:
         prunable: bool = False,
         shares_bounds: bool = False,
     ) -> None:
-        if not isinstance(repeats, int) or repeats < 1:
-            raise ValueError(f"repeats must be an integer >= 1, got {repeats!r}")
+        repeats = check_integer("repeats", repeats, 1)
+        prunable, shares_bounds = check_flag("prunable", prunable), check_flag("shares_bounds", shares_bounds)
         if shares_bounds and not prunable:
             raise ValueError("shares_bounds=True needs prunable=True: only a prunable fitness's runs have a bound to share")
         if not callable(run) or not callable(combine):
@@ -88,13 +90,8 @@ class FitnessByApproximation:
         self.run = run
         self.combine = combine
         self.repeats = repeats
-        self.prunable = bool(prunable)
-        self.shares_bounds = bool(shares_bounds)
-
-
-def is_real(value: Any) -> bool:
-    """Whether ``value`` is a real number: an int or a float (numpy's too), not a bool."""
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+        self.prunable = prunable
+        self.shares_bounds = shares_bounds
 
 
 def check_fitness(value: Any) -> float:

@@ -8,9 +8,23 @@ from typing import Any
 
 import numpy as np
 
+from gega.checks import check_real
+
 __all__ = ["MUTATION_TYPES", "Gene"]
 
 MUTATION_TYPES = ("linear", "log", "gaussian")
+
+# the numeric fields of a gene, with what each may be, and those that may be None
+_NUMBERS = dict(
+    low="a finite number",
+    high="a finite number",
+    mutation_probability="a number in [0, 1]",
+    tolerance="a number >= 0",
+    sigma="a number > 0",
+    init_low="a number in [low, high]",
+    init_high="a number in [low, high]",
+)
+_OPTIONAL = ("sigma", "init_low", "init_high")
 
 
 @dataclass(frozen=True)
@@ -43,9 +57,13 @@ class Gene:
 
     def __post_init__(self) -> None:
         where = f"gene {self.name!r}"
-        for field in ("low", "high"):
-            if not isinstance(getattr(self, field), (int, float)) or not math.isfinite(getattr(self, field)):
-                raise ValueError(f"{where}: {field} must be a finite number, got {getattr(self, field)!r}")
+        # numpy's numbers are kept as Python's, so that the settings go to JSON as they are
+        for field, allowed in _NUMBERS.items():
+            value = getattr(self, field)
+            if value is not None or field not in _OPTIONAL:
+                object.__setattr__(
+                    self, field, check_real(f"{where}: {field}", value, allowed, finite=field in ("low", "high"))
+                )
         if not self.low < self.high:
             raise ValueError(f"{where}: low must be < high, got low={self.low!r}, high={self.high!r}")
         if self.mutation not in MUTATION_TYPES:

@@ -28,7 +28,7 @@ from stable_baselines3.common.utils import update_learning_rate
 
 from sb3_tocla.common.actor_rules import policy_gradient_weights
 from sb3_tocla.common.fast_mlp import FastMLP, unsupported_reason
-from sb3_tocla.common.obgd import ObGD
+from sb3_tocla.common.obgd import ObGD, check_trace_decay
 from sb3_tocla.common.policies import OnlineActorCriticPolicy
 
 __all__ = ["AutogradLearner", "CompiledLearner", "DivergenceError", "Learner", "ObGDLearner", "make_learner"]
@@ -253,7 +253,8 @@ class ObGDLearner(AutogradLearner):
 
     def __init__(self, policy: OnlineActorCriticPolicy, trace_decay: float = 0.0) -> None:
         super().__init__(policy)
-        self.trace_decay = trace_decay
+        # the compiled kernels and the fused step read it from here: refused once, before any step
+        self.trace_decay = check_trace_decay(trace_decay)
 
     def _bounded_step(self, optimizer: ObGD, outputs: th.Tensor, errors: np.ndarray, denominator: int, decay: float) -> None:
         scale = float(np.max(np.abs(errors)))
@@ -391,6 +392,7 @@ def make_learner(policy: OnlineActorCriticPolicy, trace_decay: float = 0.0) -> t
     :param trace_decay: the eligibility traces' decay gamma * lambda (ObGD only; 0 for none)
     :return: the learner, and why the compiled one does not apply (None when it does)
     """
+    trace_decay = check_trace_decay(trace_decay)
     obgd = [isinstance(o, ObGD) for o in (policy.actor_optimizer, policy.critic_optimizer)]
     if any(obgd):
         if not all(obgd):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+import numbers
 from collections.abc import Iterable
 from typing import Any
 
@@ -9,7 +11,40 @@ import torch as th
 
 from sb3_tocla.common.step_bounds import obgd_step_size
 
-__all__ = ["ObGD"]
+__all__ = ["ObGD", "check_trace_decay"]
+
+
+def check_trace_decay(trace_decay: float) -> float:
+    """
+    A trace decay c as a float, refused outside [0, 1]: below 0 (or NaN) ObGD would silently take no
+    trace, above 1 the trace would grow without bound.
+
+    :param trace_decay: c = gamma * lambda, 0 for no trace
+    :return: it as a float
+    :raises ValueError: if it is not a real number in [0, 1] (a bool is not one)
+    """
+    if isinstance(trace_decay, bool) or not isinstance(trace_decay, numbers.Real) or not 0.0 <= trace_decay <= 1.0:
+        raise ValueError(f"trace_decay must be a number in [0, 1] (gamma * lambda; 0: no trace), got {trace_decay!r}")
+    return float(trace_decay)
+
+
+def _check_positive(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not 0.0 < value < math.inf:
+        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+    return float(value)
+
+
+def _as_error(error: Any) -> float:
+    """
+    A non-float error as a float: a number (numpy's too) or a one-element tensor (one device sync,
+    which the bound ``max(abs(delta), 1)`` took anyway).
+    """
+    if isinstance(error, bool) or not isinstance(error, (numbers.Real, th.Tensor)):
+        raise ValueError(f"error must be a finite number, got {error!r}: the parameters were left unchanged")
+    try:
+        return float(error)
+    except (TypeError, RuntimeError, ValueError):  # a tensor of several elements
+        raise ValueError(f"error must be a finite number, got {error!r}: the parameters were left unchanged") from None
 
 
 class ObGD(th.optim.Optimizer):
@@ -32,14 +67,19 @@ class ObGD(th.optim.Optimizer):
     :param params: the parameters (one network)
     :param lr: the step size alpha
     :param kappa: the safety factor kappa, > 0 (the reference values: 2 for a critic, 3 for an actor)
+
+    A parameter group's own ``lr`` or ``kappa`` is checked like these.
     """
 
     def __init__(self, params: Iterable[th.Tensor] | Iterable[dict[str, Any]], lr: float = 1.0, kappa: float = 2.0) -> None:
-        if isinstance(lr, bool) or not isinstance(lr, (int, float)) or not lr > 0.0 or lr == float("inf"):
-            raise ValueError(f"lr must be a finite number > 0, got {lr!r}")
-        if isinstance(kappa, bool) or not isinstance(kappa, (int, float)) or not kappa > 0.0 or kappa == float("inf"):
-            raise ValueError(f"kappa must be a finite number > 0, got {kappa!r}")
-        super().__init__(params, dict(lr=float(lr), kappa=float(kappa)))
+        super().__init__(params, dict(lr=_check_positive("lr", lr), kappa=_check_positive("kappa", kappa)))
+
+    def add_param_group(self, param_group: dict[str, Any]) -> None:
+        # torch's constructor adds every group through here too, after setting the defaults
+        for name in ("lr", "kappa"):
+            if name in param_group:
+                param_group[name] = _check_positive(f"a parameter group's {name}", param_group[name])
+        super().add_param_group(param_group)
 
     def step(self, closure: Any = None) -> None:  # type: ignore[override]
         raise RuntimeError("ObGD steps toward a target: call step_toward(error) after y.backward()")
@@ -49,10 +89,20 @@ class ObGD(th.optim.Optimizer):
         """
         One bounded step theta <- theta + s * error * e (see the class).
 
-        :param error: delta, the error of the output whose gradient the parameters' ``.grad`` hold
-        :param trace_decay: c, the decay of the eligibility trace (0: no trace)
+        :param error: delta, the error of the output whose gradient the parameters' ``.grad`` hold: a
+            finite real number (or a one-element tensor)
+        :param trace_decay: c, the decay of the eligibility trace, in [0, 1] (0: no trace)
         :return: the step size s taken (of the first parameter group)
+        :raises ValueError: for an error that is not finite or a trace decay outside [0, 1]; the
+            parameters and the traces are then left as they were
         """
+        # refused before anything is written: a NaN or inf error would turn every parameter NaN
+        if type(error) is not float:
+            error = _as_error(error)
+        if not math.isfinite(error):
+            raise ValueError(f"error must be a finite number, got {error!r}: the parameters were left unchanged")
+        if type(trace_decay) is not float or not 0.0 <= trace_decay <= 1.0:
+            trace_decay = check_trace_decay(trace_decay)
         traces = []
         for group in self.param_groups:
             for p in group["params"]:
