@@ -1,9 +1,11 @@
 """Fixed-seed trajectories of every algorithm configuration, to check that a refactoring changes nothing.
 
 ``record DIR`` trains each configuration (algorithm x compute path x 1 or 2 envs x time-limit
-setting, plus the replay options) for ``--steps`` steps on a small task with terminations and
-truncations, and writes, per configuration, the networks' parameters, Adam's moments, the critic
-targets the return estimators handed out, and the exploration sigmas; plus the history of a short
+setting, plus the replay options; and the streaming recipe, ObGD, of the five on the compiled step,
+the compiled ObGD learner and autograd) for ``--steps`` steps on a small task with terminations and
+truncations, and writes, per configuration, the networks' parameters (with the running observation
+statistics), the optimisers' states (Adam's moments, ObGD's traces), the critic targets the return
+estimators handed out, the exploration sigmas and the reward scaler's statistics; plus the history of a short
 GEGA study. ``compare A B`` reports, per configuration, whether two recordings are bit-identical,
 and the largest difference where they are not.
 
@@ -24,10 +26,10 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.env_util import make_vec_env
 
-from sb3_tocla import AC, CACLA, FAC, TOCLA
+from sb3_tocla import AC, CACLA, FAC, TOCLA, StreamAC
 from sb3_tocla.common import lambda_return
 
-ALGOS = {"AC": AC, "CACLA": CACLA, "FAC": FAC, "TOCLA": TOCLA}
+ALGOS = {"AC": AC, "CACLA": CACLA, "FAC": FAC, "TOCLA": TOCLA, "StreamAC": StreamAC}
 
 
 class ReachZero(gym.Env):
@@ -53,7 +55,7 @@ class ReachZero(gym.Env):
 def configurations() -> dict[str, dict]:
     """Name -> (algorithm, constructor kwargs, n_envs)."""
     cases: dict[str, dict] = {}
-    for name in ALGOS:
+    for name in ("AC", "CACLA", "FAC", "TOCLA"):
         for path in ("compiled", "autograd"):
             for n_envs in (1, 2):
                 for bootstrap in (False, True):
@@ -73,6 +75,20 @@ def configurations() -> dict[str, dict]:
             cases[f"{key}-{path}"] = dict(algo=name, kwargs=kwargs, n_envs=1)
     cases["TOCLA-compiled-tanh-K20"] = dict(
         algo="TOCLA", kwargs=dict(return_horizon=20, policy_kwargs=dict(activation_fn=th.nn.Tanh)), n_envs=2
+    )
+    # the streaming recipe (ObGD): the compiled step ("fused"), the compiled ObGD learner under the
+    # Python loop, and autograd; StreamAC's traces take one env
+    for name in ALGOS:
+        for path in ("fused", "compiled", "autograd"):
+            for n_envs in (1,) if name == "StreamAC" else (1, 2):
+                kwargs = dict(policy_kwargs=dict(fast_updates=path != "autograd"))
+                if name != "StreamAC":
+                    kwargs["recipe"] = "streaming"
+                cases[f"{name}-recipe-{path}-{n_envs}env"] = dict(
+                    algo=name, kwargs=kwargs, n_envs=n_envs, use_fused_step=path == "fused"
+                )
+    cases["CACLA-recipe-variance_scaled-fused"] = dict(
+        algo="CACLA", kwargs=dict(recipe="streaming", variance_scaled=True), n_envs=1, use_fused_step=True
     )
     return cases
 
@@ -99,6 +115,7 @@ def record_case(case: dict, steps: int) -> dict[str, np.ndarray]:
     kwargs = dict(case["kwargs"])
     policy_kwargs = dict(net_arch=[64, 64], **kwargs.pop("policy_kwargs", {}))
     model = ALGOS[case["algo"]]("MlpPolicy", env, seed=7, policy_kwargs=policy_kwargs, **kwargs)
+    model.use_fused_step = case.get("use_fused_step", True)
     _TARGETS.clear()
     model.learn(steps)
     arrays = {f"param/{k}": v.detach().cpu().numpy().copy() for k, v in model.policy.state_dict().items()}
@@ -110,6 +127,11 @@ def record_case(case: dict, steps: int) -> dict[str, np.ndarray]:
     arrays["targets"] = np.asarray(_TARGETS, dtype=np.float64)
     arrays["exploration_stds"] = np.asarray(model.exploration_stds)
     arrays["counters"] = np.asarray([model._n_updates, model.num_timesteps, model._episode_num])
+    if model._reward_scaler is not None:  # scale_rewards: the running statistics of the return
+        moments = model._reward_scaler.moments
+        arrays["reward_scaler"] = np.concatenate(
+            [np.ravel(moments.mean), np.ravel(moments.var), np.ravel(moments.count), model._reward_scaler.returns]
+        )
     return arrays
 
 
