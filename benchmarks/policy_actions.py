@@ -7,7 +7,8 @@ its ``vecnormalize.pkl`` if it has one) and prints the mean absolute action (sca
 bounds are -1 and 1), the share of action components within ``atol`` of a bound, the return and
 the episode length. A policy that holds every action at its bound and does not move scores the
 control cost exactly (HalfCheetah-v5 -0.6 a step, Ant-v5 -4): the return alone does not say so.
-Writes the figures to a JSON file.
+Writes the figures to a JSON file. When no run matches (a wrong --folder, no runs of --algos there) it
+says what it looked for and where, and exits with status 1.
 
     python benchmarks/policy_actions.py --folder results/benchmark \\
         --envs HalfCheetah-v5 Ant-v5 --algos ac_paper cacla_paper fac_paper tocla_paper
@@ -108,6 +109,32 @@ def play(model_path: Path, algo: str, env: str, episodes: int = 1, seed: int = 0
     return figures
 
 
+def _run_folders(task: Path, algo: str) -> list[tuple[str, Path]]:
+    # (seed_<s>, the run's folder) of an algorithm in a task's comparison folder, seed by seed
+    seeds = sorted(int(path.name.split("_")[1]) for path in task.glob("runs/seed_*"))
+    return [(f"seed_{seed}", comparison._run_folder(task, seed, algo)) for seed in seeds]
+
+
+def _nothing_found(folder: Path, envs: list[str], algos: list[str]) -> str:
+    # what was looked for and where, and what the folder holds instead: a typo, other algorithms' runs, no models
+    wanted = f"no finished run with its model of {', '.join(algos)} on {', '.join(envs)} in {folder}"
+    if not folder.is_dir():
+        return f"{wanted}: it is not a folder"
+    finished = [
+        (algo, env)
+        for env in envs
+        for algo in dict.fromkeys([*algos, *comparison.ALGOS])
+        if any((run / "run.json").exists() for _, run in _run_folders(folder / env, algo))
+    ]
+    asked = [f"{algo} on {env}" for algo, env in finished if algo in algos]
+    others = [f"{algo} on {env}" for algo, env in finished if algo not in algos]
+    if asked:
+        return f"{wanted}: the finished runs of {', '.join(asked)} have no <env>_1/<env>.zip (models stay where they trained)"
+    if others:
+        return f"{wanted}: it holds finished runs of {', '.join(others)} only (--algos chooses)"
+    return f"{wanted}: it holds no finished run of these tasks (<env>/runs/seed_<s>/<algo>/run.json)"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--folder", type=Path, default=Path("results/benchmark"), help="the suite's folder")
@@ -120,17 +147,18 @@ def main() -> None:
     figures: dict[str, dict[str, dict[str, dict[str, float]]]] = {}
     for env in args.envs:
         for algo in args.algos:
-            for seed_folder in sorted((args.folder / env).glob("runs/seed_*"), key=lambda p: int(p.name.split("_")[1])):
-                run_folder = comparison._run_folder(args.folder / env, int(seed_folder.name.split("_")[1]), algo)
+            for seed, run_folder in _run_folders(args.folder / env, algo):
                 model_path = comparison._zoo_log(run_folder, env) / f"{env}.zip"
                 if not (run_folder / "run.json").exists() or not model_path.exists():
                     continue
                 f = play(model_path, algo, env, episodes=args.episodes)
-                figures.setdefault(env, {}).setdefault(algo, {})[seed_folder.name] = f
+                figures.setdefault(env, {}).setdefault(algo, {})[seed] = f
                 print(
-                    f"{env:26s} {algo:12s} {seed_folder.name}: return {f['return']:9,.0f}, length {f['length']:6,.0f}, "
+                    f"{env:26s} {algo:12s} {seed}: return {f['return']:9,.0f}, length {f['length']:6,.0f}, "
                     f"mean |action| {f['mean_abs']:.3f}, at a bound {f['at_bound']:.1%}"
                 )
+    if not figures:
+        raise SystemExit(_nothing_found(args.folder, args.envs, args.algos))
     if args.output is not None:
         args.output.parent.mkdir(parents=True, exist_ok=True)
         args.output.write_text(json.dumps(figures, indent=1) + "\n")

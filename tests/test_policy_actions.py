@@ -75,3 +75,34 @@ def test_the_script_reads_every_finished_run_with_a_model(tmp_path, capsys, monk
     assert "Pendulum-v1                tocla        seed_0: return" in capsys.readouterr().out
     figures = json.loads((tmp_path / "f.json").read_text())
     assert list(figures["Pendulum-v1"]["tocla"]) == ["seed_0"]
+
+
+def test_the_script_says_what_it_found_nothing_of(tmp_path, monkeypatch):
+    # a folder with a recipe run alone (a run.json, its model left on the machine that trained it)
+    run = tmp_path / "Pendulum-v1" / "runs" / "seed_0" / "tocla"
+    run.mkdir(parents=True)
+    (run / "run.json").write_text(json.dumps({"wall_time_s": 1.0}))
+    output = tmp_path / "f.json"
+
+    def refusal(*argv: str) -> str:
+        monkeypatch.setattr("sys.argv", ["x", "--output", str(output), *argv])
+        with pytest.raises(SystemExit) as exit_info:
+            policy_actions.main()
+        assert not output.exists()
+        return str(exit_info.value)
+
+    typo = tmp_path / "Pendulum"
+    assert refusal("--folder", str(typo), "--envs", "Pendulum-v1", "--algos", "tocla") == (
+        f"no finished run with its model of tocla on Pendulum-v1 in {typo}: it is not a folder"
+    )
+    # the default --algos, the paper's four
+    assert refusal("--folder", str(tmp_path), "--envs", "Pendulum-v1") == (
+        "no finished run with its model of ac_paper, cacla_paper, fac_paper, tocla_paper on Pendulum-v1 in "
+        f"{tmp_path}: it holds finished runs of tocla on Pendulum-v1 only (--algos chooses)"
+    )
+    assert "the finished runs of tocla on Pendulum-v1 have no <env>_1/<env>.zip" in refusal(
+        "--folder", str(tmp_path), "--envs", "Pendulum-v1", "--algos", "tocla"
+    )
+    assert "it holds no finished run of these tasks" in refusal(
+        "--folder", str(tmp_path), "--algos", "tocla", "--envs", "Hopper-v5"
+    )

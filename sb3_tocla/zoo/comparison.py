@@ -25,11 +25,22 @@ stops the command gently: the runs in progress go on to their end and are record
 the report is written and the command exits with status 0; the same command run again goes on. (On
 a Dask cluster, whose queue cannot tell the runs in progress from those waiting, SIGUSR1 cancels
 every run not finished, and those in progress go on on the cluster and are recorded when they end,
-as after a Ctrl-C: let them end before running the command again.)
+as after a Ctrl-C.)
+
+One runner at a time on a folder: the runner holds ``comparison.lock`` (an flock, which the system
+releases when its process ends, killed or not) while its runs go, on this machine or on a Dask
+cluster, and a second runner on the folder is refused with the process that holds it. A run whose
+process outlived its runner (a Dask worker's after a Ctrl-C, the Zoo's process of a runner killed
+with SIGKILL) holds its log: the next runner leaves that run to it rather than take it for stale.
+A ``run.json`` that cannot be read (cut short, garbage) is set aside as
+``<algo>.run.json.broken-<time>``, with a warning, and its run runs again; a ``comparison.json`` that
+cannot be read is rebuilt from the settings its finished runs record (or refused, naming the file,
+where they record none or differ); the report leaves out, naming it, a run with a file it cannot read.
 
 Layout of the output folder::
 
     comparison.json                          the settings every run shares (checked on resume)
+    comparison.lock                          the runner's lock: its process id while it runs
     runs/seed_<s>/<algo>/<env>_1/            the Zoo's log folder: monitor files, evaluations.npz,
                                              the model and the hyper-parameters it used
     runs/seed_<s>/paper/<algo>/...           the same, of an algorithm with the paper's settings (<algo>_paper)
@@ -39,26 +50,32 @@ Layout of the output folder::
                                              finished episodes) and steps/s, the versions of the
                                              packages it ran on (SB3, gymnasium, MuJoCo, torch...)
                                              and the machine's CPU
-    runs/seed_<s>/<algo>.log                 the Zoo's output
+    runs/seed_<s>/<algo>.log                 the Zoo's output (and the run's lock)
     comparison.md, comparison.png, summary.json
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import errno
+import fcntl
 import json
 import math
 import os
 import shutil
+import socket
 import subprocess
 import sys
 import threading
 import time
 import warnings
-from collections.abc import Callable, Iterable, Sequence
+import zipfile
+import zlib
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, ThreadPoolExecutor, wait
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import IO, Any, NamedTuple
 
 import numpy as np
 
@@ -168,6 +185,75 @@ def _write_atomic(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
+def _read_record(path: Path, keys: Sequence[str] = ()) -> dict[str, Any]:
+    # a JSON object the runner wrote (run.json, comparison.json); a ValueError naming the file where it is not one
+    # (cut short by a full disk or a copy, garbage, another program's file) or lacks one of the keys
+    try:
+        record = json.loads(path.read_text())
+    except ValueError as error:  # UnicodeDecodeError and JSONDecodeError alike
+        raise ValueError(f"{path} cannot be read ({error})") from None
+    if not isinstance(record, dict):
+        raise ValueError(f"{path} is not a record of the comparison (not a JSON object)")
+    missing = [key for key in keys if key not in record]
+    if missing:
+        raise ValueError(f"{path} is not a record of the comparison (no {', '.join(missing)})")
+    return record
+
+
+def _set_aside(path: Path, name: Path) -> Path:
+    # a file that cannot be read is kept, not deleted (it may be all that is left of a run), under a name no reader looks at
+    aside = name.with_name(f"{name.name}.broken-{time.strftime('%Y%m%d-%H%M%S')}")
+    os.replace(path, aside)
+    return aside
+
+
+@contextlib.contextmanager
+def _locked(path: Path) -> Iterator[IO[str] | None]:
+    # the file, open and locked for the block; None when another process holds its lock. A lock of flock(2) is the
+    # open file's: a process that dies releases it (a killed runner leaves none behind), and a child process that
+    # inherited the file holds it as long as it lives
+    with open(path, "a+") as stream:  # not "w": the holder's content is read for the refusal
+        try:
+            fcntl.flock(stream, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as error:
+            if error.errno not in (errno.EAGAIN, errno.EWOULDBLOCK, errno.EACCES):
+                raise SystemExit(
+                    f"cannot lock {path} ({error.strerror}): the comparison needs a file system with file locks (flock) "
+                    "for its folder, so that two runners do not delete each other's runs"
+                ) from None
+            yield None
+        else:
+            yield stream
+
+
+@contextlib.contextmanager
+def _runner_lock(outputs: Iterable[Path]) -> Iterator[None]:
+    # one runner at a time on a comparison's folder: a second one would take the first's runs in progress for stale
+    # ones and delete them. Held by the runner's process, also while the runs go on a Dask cluster's workers
+    with contextlib.ExitStack() as held:
+        for output in outputs:
+            output.mkdir(parents=True, exist_ok=True)
+            path = output / "comparison.lock"
+            stream = held.enter_context(_locked(path))
+            if stream is None:
+                holder = path.read_text().strip() or "a runner that is starting"
+                raise SystemExit(
+                    f"{output} is in use by another runner of the comparison, {holder}: let it end (kill -USR1 "
+                    "stops it after its runs in progress) or choose another --output; a runner killed holds it no more"
+                )
+            # emptied before the lock goes, so that a stale holder is never named
+            held.callback(stream.truncate, 0)
+            stream.truncate(0)
+            stream.write(f"process {os.getpid()} on {socket.gethostname()}, since {time.strftime('%Y-%m-%d %H:%M:%S')}\n")
+            stream.flush()
+        yield
+
+
+class _RunInProgress(Exception):
+    # a run another process has in hand: its log's lock is held
+    pass
+
+
 # the packages a run's result or speed depends on, recorded in its run.json (the Zoo process runs in this Python)
 _PACKAGES = ("stable_baselines3", "sb3_contrib", "rl_zoo3", "gymnasium", "mujoco", "box2d", "torch", "numpy", "numba")
 
@@ -202,45 +288,51 @@ def _run_one(
     settings: dict[str, Any], algo: str, seed: int, output: Path, children: ChildProcesses
 ) -> tuple[bool | None, float]:
     # one Zoo training run in its own process; a stale folder of an unfinished run is removed first.
-    # None: stopped (children.stop()) or not started (children closed), nothing recorded
+    # None: stopped (children.stop()) or not started (children closed), nothing recorded; _RunInProgress: another
+    # process has it in hand
     if children.closed:
         return None, 0.0
     folder = _run_folder(output, seed, algo)
-    if folder.exists():
-        shutil.rmtree(folder)
     log = folder.parent / f"{algo}.log"
     error = folder.parent / f"{algo}.error.txt"
     folder.parent.mkdir(parents=True, exist_ok=True)
-    command = _command(settings, algo, seed, output)
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
-    start = time.perf_counter()
-    with open(log, "w") as stream:
+    # the log is the run's lock, held by its Zoo process too (whose output it is): a run whose process outlived its
+    # runner (a runner killed with SIGKILL, a Dask worker's run after the command's Ctrl-C) is not taken for stale
+    with _locked(log) as stream:
+        if stream is None:
+            raise _RunInProgress(f"its log {log} is held by a process that runs it (fuser {log} names it)")
+        stream.truncate(0)
+        if folder.exists():
+            shutil.rmtree(folder)
+        command = _command(settings, algo, seed, output)
+        env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
+        start = time.perf_counter()
         returncode = children.run(command, stdout=stream, stderr=subprocess.STDOUT, env=env)
-    wall_time = time.perf_counter() - start
-    if returncode is None:
-        return None, wall_time
-    # an earlier failure's record goes once the run has run (a run that fails again writes its own)
-    error.unlink(missing_ok=True)
-    if returncode != 0:
-        tail = log.read_text().splitlines()[-40:]
-        error.write_text(f"exit status {returncode}: {' '.join(command)}\n" + "\n".join(tail) + "\n")
-        return False, wall_time
-    # the steps it ran: the budget, or with a wall-clock budget those of its finished episodes
-    steps = _episode_steps(folder, settings["env"]) if settings.get("seconds") else settings["steps"]
-    record = {
-        "algo": algo,
-        "seed": seed,
-        **settings,
-        "wall_time_s": wall_time,
-        "steps_run": steps,
-        "steps_per_s": steps / wall_time,
-        "command": command[1:],
-        "sb3_tocla": __version__,
-        "python": sys.version.split()[0],
-        "versions": _versions(),
-        "machine": _machine(),
-    }
-    _write_atomic(folder / "run.json", json.dumps(record, indent=2) + "\n")
+        wall_time = time.perf_counter() - start
+        if returncode is None:
+            return None, wall_time
+        # an earlier failure's record goes once the run has run (a run that fails again writes its own)
+        error.unlink(missing_ok=True)
+        if returncode != 0:
+            tail = log.read_text().splitlines()[-40:]
+            error.write_text(f"exit status {returncode}: {' '.join(command)}\n" + "\n".join(tail) + "\n")
+            return False, wall_time
+        # the steps it ran: the budget, or with a wall-clock budget those of its finished episodes
+        steps = _episode_steps(folder, settings["env"]) if settings.get("seconds") else settings["steps"]
+        record = {
+            "algo": algo,
+            "seed": seed,
+            **settings,
+            "wall_time_s": wall_time,
+            "steps_run": steps,
+            "steps_per_s": steps / wall_time,
+            "command": command[1:],
+            "sb3_tocla": __version__,
+            "python": sys.version.split()[0],
+            "versions": _versions(),
+            "machine": _machine(),
+        }
+        _write_atomic(folder / "run.json", json.dumps(record, indent=2) + "\n")
     return True, wall_time
 
 
@@ -249,20 +341,51 @@ def _episode_steps(run_folder: Path, env: str) -> int:
     return int(sum(_read_monitor(path)[1].sum() for path in _zoo_log(run_folder, env).glob("*.monitor.csv")))
 
 
-def _check_settings(output: Path, settings: dict[str, Any]) -> None:
+def _setting(settings: dict[str, Any], key: str) -> Any:
+    # a setting's value, or the one a record written before the setting existed means
+    return settings.get(key, _UNSET.get(key))
+
+
+def _read_settings(output: Path) -> dict[str, Any] | None:
+    # the settings of the comparison in a folder (None: there is none). A comparison.json that cannot be read is
+    # rebuilt from the settings its finished runs record (each run.json holds them), the broken file set aside
     path = output / "comparison.json"
-    if path.exists():
-        recorded = json.loads(path.read_text())
-        different = [key for key in _SETTINGS if recorded.get(key, _UNSET.get(key)) != settings.get(key, _UNSET.get(key))]
+    if not path.exists():
+        return None
+    try:
+        return _read_record(path)
+    except ValueError as error:
+        broken = str(error)
+    recorded = []
+    for record_path in sorted(output.glob("runs/seed_*/**/run.json")):
+        with contextlib.suppress(ValueError):  # a run's broken record tells nothing
+            record = _read_record(record_path, ("env", "steps"))
+            recorded.append({key: record[key] for key in _SETTINGS if key in record})
+    distinct = {json.dumps({key: _setting(r, key) for key in _SETTINGS}, sort_keys=True) for r in recorded}
+    if len(distinct) != 1:
+        why = "no finished run records its settings" if not distinct else "its finished runs record different settings"
+        fix = "delete it to start the comparison afresh" if not distinct else "restore it from a copy"
+        raise SystemExit(f"{broken}, and {why}: {fix}, or choose another --output")
+    settings = recorded[0]
+    aside = _set_aside(path, path)
+    _write_atomic(path, json.dumps(settings, indent=2) + "\n")
+    warnings.warn(
+        f"{broken}: rebuilt from the settings its {len(recorded)} finished runs record; the broken file is kept as {aside}",
+        stacklevel=2,
+    )
+    return settings
+
+
+def _check_settings(output: Path, settings: dict[str, Any]) -> None:
+    # in a folder the runner holds (made by _runner_lock)
+    recorded = _read_settings(output)
+    if recorded is not None:
+        different = [key for key in _SETTINGS if _setting(recorded, key) != _setting(settings, key)]
         if different:
-            listed = ", ".join(
-                f"{key}={recorded.get(key, _UNSET.get(key))!r} (asked {settings.get(key, _UNSET.get(key))!r})"
-                for key in different
-            )
+            listed = ", ".join(f"{key}={_setting(recorded, key)!r} (asked {_setting(settings, key)!r})" for key in different)
             raise SystemExit(f"{output} holds a comparison with other settings: {listed}; choose another --output")
     else:
-        output.mkdir(parents=True, exist_ok=True)
-        _write_atomic(path, json.dumps(settings, indent=2) + "\n")
+        _write_atomic(output / "comparison.json", json.dumps(settings, indent=2) + "\n")
 
 
 def _check_dependencies(envs: Iterable[str]) -> None:
@@ -338,6 +461,11 @@ def run_jobs(
     """
     Train every job not yet finished, in the order given, ``workers`` at a time: the runs of one
     comparison or of several (the suite's tasks), each comparison's settings checked against its folder.
+    This process holds each folder's ``comparison.lock`` until it returns, so that a second runner on
+    one of them is refused (``SystemExit``, naming the folder and the process that holds it). A run
+    whose ``run.json`` cannot be read is not finished: the file is set aside, with a warning, and the
+    run runs again. A run whose log another process holds (its run goes on there) is left to it, with
+    a warning.
 
     On Ctrl-C (KeyboardInterrupt) the runs' processes are killed at once, no run starts, nothing is
     recorded of the runs cut short, and the KeyboardInterrupt is raised again.
@@ -359,13 +487,37 @@ def run_jobs(
         are recorded if they finish, as on Ctrl-C
     :return: the number of runs that failed
     """
-    for output, settings in {job.output: job.settings for job in jobs}.items():
-        _check_settings(output, settings)
-    todo = [job for job in jobs if not (_run_folder(job.output, job.seed, job.algo) / "run.json").exists()]
-    if verbose and len(todo) < len(jobs):
-        print(f"{len(jobs) - len(todo)} runs already finished: skipped")
-    if executor is None:
-        _check_dependencies(dict.fromkeys(job.settings["env"] for job in todo))
+    settings_of = {job.output: job.settings for job in jobs}
+    with _runner_lock(settings_of):
+        for output, settings in settings_of.items():
+            _check_settings(output, settings)
+        todo = [job for job in jobs if not _finished(job)]
+        if verbose and len(todo) < len(jobs):
+            print(f"{len(jobs) - len(todo)} runs already finished: skipped")
+        if executor is None:
+            _check_dependencies(dict.fromkeys(job.settings["env"] for job in todo))
+        return _run_todo(todo, workers, verbose, executor, drain)
+
+
+def _finished(job: Job) -> bool:
+    # whether the run has its record; one that cannot be read is set aside, and the run runs again
+    folder = _run_folder(job.output, job.seed, job.algo)
+    path = folder / "run.json"
+    if not path.exists():
+        return False
+    try:
+        _read_record(path)
+    except ValueError as error:
+        aside = _set_aside(path, folder.parent / f"{job.algo}.run.json")
+        warnings.warn(f"{error}: the run is not finished and runs again; the broken file is kept as {aside}", stacklevel=2)
+        return False
+    return True
+
+
+def _run_todo(
+    todo: Sequence[Job], workers: int, verbose: int, executor: Executor | None, drain: threading.Event | None
+) -> int:
+    # the runs, in the folders the runner holds (run_jobs)
     failed = done = 0
     children = ChildProcesses(closed=drain)  # a set drain starts no Zoo process, race-free
     futures: dict[Future, Job] = {}
@@ -393,7 +545,12 @@ def run_jobs(
                     if future.cancelled():
                         continue
                     job = futures[future]
-                    ok, wall_time = future.result()
+                    run = f"{job.settings['env']} {job.algo} seed {job.seed}"
+                    try:
+                        ok, wall_time = future.result()
+                    except _RunInProgress as busy:
+                        warnings.warn(f"{run}: left to the process that runs it, {busy}", stacklevel=2)
+                        continue
                     if ok is None:  # not started: the drain came first
                         continue
                     failed += not ok
@@ -401,7 +558,6 @@ def run_jobs(
                     if verbose:
                         where = _run_folder(job.output, job.seed, job.algo)
                         status = "done" if ok else f"FAILED (see {where.parent / (job.algo + '.error.txt')})"
-                        run = f"{job.settings['env']} {job.algo} seed {job.seed}"
                         print(f"[{done}/{len(todo)}] {run}: {status} in {wall_time:.0f} s", flush=True)
         except BaseException:
             # Ctrl-C (which reaches this thread alone) or an error: no run starts, those running here are killed
@@ -420,12 +576,25 @@ def _arguments(job: Job) -> tuple[dict[str, Any], str, int, Path]:
 
 def _read_monitor(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     # SB3's Monitor file: a JSON comment line, the header "r,l,t", then one line per finished episode
-    lines = path.read_text().splitlines()
-    if len(lines) < 2 or not lines[1].startswith("r,l,t"):
-        raise ValueError(f"{path} is not a Monitor file of SB3 (no 'r,l,t' header)")
-    rows = [line.split(",")[:3] for line in lines[2:] if line.strip()]
-    table = np.array(rows, dtype=float).reshape(-1, 3)
+    try:
+        lines = path.read_text().splitlines()
+        if len(lines) < 2 or not lines[1].startswith("r,l,t"):
+            raise ValueError("no 'r,l,t' header")
+        rows = [line.split(",")[:3] for line in lines[2:] if line.strip()]
+        table = np.array(rows, dtype=float).reshape(-1, 3)
+    except ValueError as error:  # a header, a number or a character that is not one
+        raise ValueError(f"{path} is not a Monitor file of SB3 ({error})") from None
     return table[:, 0], table[:, 1].astype(np.int64), table[:, 2]
+
+
+def _read_evaluations(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    # the steps and the mean return of each evaluation, from the Zoo's evaluations.npz
+    try:
+        with np.load(path) as evaluations:
+            steps, results = evaluations["timesteps"], evaluations["results"]
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, zlib.error) as error:  # what a broken file raises
+        raise ValueError(f"{path} cannot be read ({error})") from None
+    return np.asarray(steps, dtype=np.int64), np.asarray(results, dtype=float).mean(axis=1)
 
 
 def load_run(output: Path, seed: int, algo: str, env: str) -> dict[str, Any] | None:
@@ -437,21 +606,24 @@ def load_run(output: Path, seed: int, algo: str, env: str) -> dict[str, Any] | N
     :param algo: the Zoo name of the algorithm
     :param env: the environment id
     :return: ``curve`` (:class:`RunCurve`), ``eval_steps``, ``eval_returns`` (the mean return of
-        each evaluation), ``wall_time_s``; None if the run has not finished
+        each evaluation), ``wall_time_s``; None if the run has not finished, or if one of its files
+        cannot be read (a warning names it)
     """
     folder = _run_folder(output, seed, algo)
     if not (folder / "run.json").exists():
         return None
-    record = json.loads((folder / "run.json").read_text())
     log = _zoo_log(folder, env)
-    episodes = []
-    for monitor in sorted(log.glob("*.monitor.csv")):
-        episodes.append(_read_monitor(monitor))
-    evaluations = np.load(log / "evaluations.npz")
+    try:
+        record = _read_record(folder / "run.json", ("wall_time_s",))
+        episodes = [_read_monitor(monitor) for monitor in sorted(log.glob("*.monitor.csv"))]
+        eval_steps, eval_returns = _read_evaluations(log / "evaluations.npz")
+    except ValueError as error:
+        warnings.warn(f"{error}: the run is left out of the report", stacklevel=2)
+        return None
     return {
         "curve": merge_episodes(episodes),
-        "eval_steps": np.asarray(evaluations["timesteps"], dtype=np.int64),
-        "eval_returns": np.asarray(evaluations["results"], dtype=float).mean(axis=1),
+        "eval_steps": eval_steps,
+        "eval_returns": eval_returns,
         "wall_time_s": float(record["wall_time_s"]),
     }
 
@@ -472,17 +644,22 @@ def _mean_std(values: Sequence[float]) -> str:
 
 def report(output: Path, budgets: Sequence[int] | None = None, solved_return: float | None = None) -> dict[str, Any]:
     """
-    The comparison's table, plot and summary, from the finished runs in ``output``.
+    The comparison's table, plot and summary, from the finished runs in ``output``. A run with a
+    file that cannot be read is left out, with a warning that names the file; a ``comparison.json``
+    that cannot be read is rebuilt from the settings the runs record.
 
     :param output: the comparison's folder
     :param budgets: the step budgets of the table's columns (default: 20,000 and the runs' steps)
     :param solved_return: the return that counts as solved (default: the environment's
         ``reward_threshold``; NaN: none, the table's solved columns are left empty)
     :return: the summary written to ``summary.json``
+    :raises SystemExit: when ``output`` holds no comparison or no finished run that can be read
     """
     import gymnasium as gym
 
-    settings = json.loads((output / "comparison.json").read_text())
+    settings = _read_settings(output)
+    if settings is None:
+        raise SystemExit(f"no comparison in {output}: run it first (without --report-only)")
     env, steps = settings["env"], int(settings["steps"])
     budgets = sorted({min(int(b), steps) for b in (budgets or (20_000, steps))})
     if solved_return is None:
@@ -728,9 +905,9 @@ def _compare(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     if args.hyperparams:
         settings["hyperparams"] = list(args.hyperparams)
     if args.report_only:
-        if not (args.output / "comparison.json").exists():
+        settings = _read_settings(args.output)
+        if settings is None:
             raise SystemExit(f"no comparison in {args.output}: run it first (without --report-only)")
-        settings = json.loads((args.output / "comparison.json").read_text())
     if args.solved_return is None and gym.spec(settings["env"]).reward_threshold is None:
         parser.error(f"argument --solved-return: is needed, since {settings['env']} has no reward_threshold")
     too_big = [b for b in args.budgets or () if b > settings["steps"]]
@@ -805,6 +982,11 @@ def _compare_suite(parser: argparse.ArgumentParser, args: argparse.Namespace) ->
     if given:
         parser.error(f"argument --suite: not with {', '.join(given)}: the suite sets them for each task")
     envs = args.envs or list(suite_tasks.SUITE)
+    if args.report_only and not any(
+        (args.output / env / "comparison.json").exists() or any((args.output / env / "wall-clock").glob("*/comparison.json"))
+        for env in envs
+    ):
+        raise SystemExit(f"no comparison in {args.output}: run it first (without --report-only)")
     if args.wall_clock:
         if args.no_long_runs:
             parser.error("argument --no-long-runs: not with --wall-clock (whose runs end at the budget or the seconds)")
@@ -827,24 +1009,36 @@ def _compare_suite(parser: argparse.ArgumentParser, args: argparse.Namespace) ->
         failed = 0
     for env in envs:
         folder = args.output / env
-        if not any(folder.glob("runs/seed_*/*/run.json")):
+        settings = _read_settings(folder)
+        if settings is None or not any(_readable(path) for path in folder.glob("runs/seed_*/**/run.json")):
             continue
-        budget = suite_tasks.SUITE[env]
-        steps = json.loads((folder / "comparison.json").read_text())["steps"]
+        budget, steps = suite_tasks.SUITE[env], settings["steps"]
         budgets = sorted({budget // 10, budget // 2, budget, steps})
         report(folder, budgets, _solved_return(env))
         print(f"wrote {folder / 'comparison.md'}, comparison.png and summary.json")
-    _suite_report(args.output)
+    _suite_report(args.output, args.report_only)
     if failed:
         raise SystemExit(f"{failed} runs failed: see the <algo>.error.txt files in {args.output}/<env>/runs")
 
 
-def _suite_report(output: Path) -> None:
+def _readable(path: Path) -> bool:
+    # whether a run's record can be read (no warning: the report names those it cannot)
+    try:
+        _read_record(path)
+    except ValueError:
+        return False
+    return True
+
+
+def _suite_report(output: Path, required: bool = False) -> None:
+    # the suite's report, if a run has finished; with required (--report-only), a refusal if none has
     if any(output.glob("*/runs/seed_*/**/run.json")):
         from sb3_tocla.zoo.suite_report import suite_report
 
         suite_report(output)
         print(f"wrote {output / 'benchmark.md'}, headline.md, curves.png, wall_clock.png, aggregates.png and summary.json")
+    elif required:
+        raise SystemExit(f"no finished run in {output}: run the suite first (without --report-only)")
 
 
 def wall_clock_folder(output: Path, env: str, algo: str) -> Path:
@@ -910,9 +1104,9 @@ def _compare_wall_clock(parser: argparse.ArgumentParser, args: argparse.Namespac
             # the wall time recorded when the task's first wall-clock runs began (kept on resume, and the same for
             # every algorithm of the task), else the wall time of ours now
             recorded = [
-                json.loads(path.read_text())["seconds"]
+                settings["seconds"]
                 for a in suite_tasks.WALL_CLOCK_EVAL_FREQ
-                if (path := wall_clock_folder(args.output, env, a) / "comparison.json").exists()
+                if (settings := _read_settings(wall_clock_folder(args.output, env, a))) is not None
             ]
             seconds = recorded[0] if recorded else our_wall_time(args.output / env, env, suite_tasks.SUITE[env])
             print(f"{env}: {seconds:g} s a run" + (" (recorded)" if recorded else ""))
@@ -928,7 +1122,7 @@ def _compare_wall_clock(parser: argparse.ArgumentParser, args: argparse.Namespac
         # seed by seed, as the suite
         jobs.sort(key=lambda job: job.seed)
         failed = _run_queue(parser, args, jobs)
-    _suite_report(args.output)
+    _suite_report(args.output, args.report_only)
     if failed:
         raise SystemExit(f"{failed} runs failed: see the <algo>.error.txt files in {args.output}/<env>/wall-clock")
 

@@ -123,8 +123,14 @@ def _runs(folder: Path, env: str, algo: str) -> list[dict[str, Any]]:
             # a run stopped (by a wall-clock budget) before its first evaluation, or a folder not the Zoo's
             warnings.warn(f"{run_folder} has no evaluation or no Monitor file: left out of the report", stacklevel=2)
             continue
+        try:
+            record = comparison._read_record(run_folder / "run.json", ("steps", "steps_per_s"))
+        except ValueError as error:
+            warnings.warn(f"{error}: the run is left out of the report", stacklevel=2)
+            continue
         run = comparison.load_run(folder, seed, algo, env)
-        record = json.loads((run_folder / "run.json").read_text())
+        if run is None:  # a file it cannot read, named in its warning
+            continue
         _, lengths, times = comparison._read_monitor(monitors[0])
         run["seed"] = seed
         run["steps_per_s"] = float(record["steps_per_s"])
@@ -190,9 +196,10 @@ def _wall_clock_runs(output: Path, env: str) -> tuple[dict[str, list[dict[str, A
     runs, seconds = {}, 0.0
     for algo in suite_tasks.WALL_CLOCK_EVAL_FREQ:
         folder = comparison.wall_clock_folder(output, env, algo)
-        if (folder / "comparison.json").exists() and (algo_runs := _runs(folder, env, algo)):
+        settings = comparison._read_settings(folder)
+        if settings is not None and (algo_runs := _runs(folder, env, algo)):
             runs[algo] = algo_runs
-            seconds = max(seconds, float(json.loads((folder / "comparison.json").read_text())["seconds"]))
+            seconds = max(seconds, float(settings["seconds"]))
     return runs, seconds
 
 
@@ -438,16 +445,19 @@ def suite_report(output: Path, reps: int = 2000, seed: int = 0) -> dict[str, Any
     :param seed: the bootstrap's seed (numpy's global generator is seeded with it, for rliable)
     :return: the summary written to ``summary.json``
     """
-    envs = [env for env in suite_tasks.SUITE if any((output / env).glob("runs/seed_*/**/run.json"))]
+    all_runs: dict[str, dict[str, list[dict[str, Any]]]] = {}
+    for env in suite_tasks.SUITE:
+        if any((output / env).glob("runs/seed_*/**/run.json")):
+            runs = {a: r for a in comparison.ALGOS if (r := _runs(output / env, env, a))}
+            if runs:  # not when every run's files cannot be read (each named in a warning)
+                all_runs[env] = runs
+    envs = list(all_runs)
     if not envs:
         raise SystemExit(f"no finished run in {output}")
     lines = ["# The continuous-control suite: results", ""]
     summary: dict[str, Any] = {"tasks": {}}
-    all_runs: dict[str, dict[str, list[dict[str, Any]]]] = {}
     wall_runs: dict[str, tuple[dict[str, list[dict[str, Any]]], float]] = {}
-    for env in envs:
-        runs = {a: r for a in comparison.ALGOS if (r := _runs(output / env, env, a))}
-        all_runs[env] = runs
+    for env, runs in all_runs.items():
         table, figures = _task_table(env, runs)
         summary["tasks"][env] = figures
         lines += [f"## {env}", "", *table, ""]
