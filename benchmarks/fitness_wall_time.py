@@ -27,7 +27,7 @@ def evaluate(fitness: SB3Fitness, workers: int) -> tuple[float, float, list[dict
     if workers == 1:
         results = [fitness.run(genome, s) for s in seeds]
     else:
-        from gega.driver import _make_pool
+        from gega.pool import _make_pool
 
         with _make_pool(workers) as pool:
             results = list(pool.map(fitness.run, [genome] * len(seeds), seeds))

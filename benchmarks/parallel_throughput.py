@@ -38,7 +38,7 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=3000)
     parser.add_argument("--output", default=None)
     args = parser.parse_args()
-    from gega.driver import _make_pool
+    from gega.pool import _make_pool
 
     seeds = list(range(args.tasks))
     start = time.perf_counter()

@@ -5,10 +5,11 @@ numpy only: no torch, no Stable-Baselines3.
 
 from gega.checkpoint import CheckpointMismatchError, CheckpointWarning
 from gega.core import GEGA, Candidate
-from gega.driver import Result, load_result, run
+from gega.driver import run
 from gega.fitness import FitnessByApproximation, Pruned, PruningError, run_seed
 from gega.genes import Gene
 from gega.peers import Peers
+from gega.results import Result, load_result
 
 __all__ = [
     "GEGA",

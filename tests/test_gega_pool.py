@@ -10,7 +10,7 @@ import pytest
 from gega_problems import box_genes, dying
 
 import gega
-from gega.driver import _WorkerPool
+from gega.pool import _WorkerPool
 
 
 def children() -> set:
