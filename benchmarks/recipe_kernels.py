@@ -26,7 +26,7 @@ th.set_num_threads(1)
 
 from gymnasium import spaces  # noqa: E402
 
-from sb3_tocla.common.fast_recipe import CompiledObGDLearner  # noqa: E402
+from sb3_tocla.common.compiled_obgd import CompiledObGDLearner  # noqa: E402
 from sb3_tocla.common.learners import Learner, ObGDLearner  # noqa: E402
 from sb3_tocla.common.online import flush_denormals  # noqa: E402
 from sb3_tocla.common.policies import OnlineActorCriticPolicy  # noqa: E402

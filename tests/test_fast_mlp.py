@@ -269,7 +269,7 @@ def _assert_same_recipe_state(reference, compiled) -> None:
 @pytest.mark.parametrize("squash_mean", [False, True])
 @pytest.mark.parametrize("learn_std", [True, False])
 def test_recipe_kernels_match_obgd_learner(learn_std, squash_mean, normalization, trace_decay, n, learning_rate):
-    from sb3_tocla.common.fast_recipe import CompiledObGDLearner, compiled_obgd_unsupported_reason
+    from sb3_tocla.common.compiled_obgd import CompiledObGDLearner, compiled_obgd_unsupported_reason
     from sb3_tocla.common.learners import ObGDLearner
 
     reference_policy = _recipe_policy(learn_std, squash_mean, normalization)
@@ -333,7 +333,7 @@ def test_recipe_kernels_match_obgd_learner(learn_std, squash_mean, normalization
 
 
 def test_recipe_kernels_refuse_traces_with_several_samples():
-    from sb3_tocla.common.fast_recipe import CompiledObGDLearner
+    from sb3_tocla.common.compiled_obgd import CompiledObGDLearner
     from sb3_tocla.common.learners import ObGDLearner
 
     policy = _recipe_policy(True, False, "running")
@@ -349,7 +349,7 @@ def test_recipe_kernels_refuse_traces_with_several_samples():
 
 
 def test_recipe_kernels_name_what_they_do_not_support():
-    from sb3_tocla.common.fast_recipe import CompiledObGDLearner, compiled_obgd_unsupported_reason
+    from sb3_tocla.common.compiled_obgd import CompiledObGDLearner, compiled_obgd_unsupported_reason
 
     assert compiled_obgd_unsupported_reason(_recipe_policy(True, False, "running")) is None
     # also without layer normalisation, with ReLU or Tanh

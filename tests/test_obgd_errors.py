@@ -103,7 +103,8 @@ def test_a_parameter_groups_own_settings_are_checked(name, value):
 def test_the_learners_refuse_a_trace_decay_outside_0_1(trace_decay):
     # the compiled kernels and the fused step read the learner's trace decay: it is refused there, once
     from sb3_tocla import StreamAC
-    from sb3_tocla.common.learners import ObGDLearner, make_learner
+    from sb3_tocla.common.learner_choice import make_learner
+    from sb3_tocla.common.learners import ObGDLearner
 
     model = StreamAC("MlpPolicy", "Pendulum-v1", seed=0)
     with pytest.raises(ValueError, match="trace_decay must be a number in"):

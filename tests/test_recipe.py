@@ -17,7 +17,8 @@ from torch import nn
 
 from sb3_tocla import AC, CACLA, FAC, TOCLA, ObGD, StreamAC
 from sb3_tocla.common import online
-from sb3_tocla.common.learners import AutogradLearner, ObGDLearner, make_learner
+from sb3_tocla.common.learner_choice import make_learner
+from sb3_tocla.common.learners import AutogradLearner, ObGDLearner
 from sb3_tocla.common.normalization import ReturnScaler, RunningMoments
 from sb3_tocla.common.policies import OnlineActorCriticPolicy
 from sb3_tocla.common.recipes import STREAMING_SETTINGS, recipe_policy_kwargs
@@ -198,7 +199,7 @@ def test_obgd_cacla_step_moves_the_mean_toward_the_action_without_overshooting()
 
 
 def test_make_learner_chooses_obgd_and_refuses_mixed_or_trace_without_obgd():
-    from sb3_tocla.common.fast_recipe import CompiledObGDLearner
+    from sb3_tocla.common.compiled_obgd import CompiledObGDLearner
 
     policy = make_policy(optimizer_class=ObGD)
     learner, reason = make_learner(policy)

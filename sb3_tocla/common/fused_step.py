@@ -2,7 +2,7 @@
 
 With the recipe's small networks the kernels of :mod:`sb3_tocla.common.fast_recipe` cost less than
 the Python around them: the loop's per-step bookkeeping, the return estimator, the statistics and
-the learner's argument checks. For one env, :class:`~sb3_tocla.common.fast_recipe.CompiledObGDLearner`
+the learner's argument checks. For one env, :class:`~sb3_tocla.common.compiled_obgd.CompiledObGDLearner`
 and a critic learning online, :class:`FusedStep` does a step's work in two numba calls:
 
 - :meth:`FusedStep.act`: mu(S) (and the learned sigma(S)), A = mu + sigma noise, clipped to the box;
@@ -33,9 +33,9 @@ from numba.core import types
 from numba.experimental import structref
 
 from sb3_tocla.common.fast_lambda_return import KBoundedState, kbounded_step, one_step_target
+from sb3_tocla.common.compiled_obgd import CompiledObGDLearner
 from sb3_tocla.common.fast_recipe import (
     _INVALID_NORMAL,
-    CompiledObGDLearner,
     _bundle_actor_step,
     _bundle_critic_step,
     _bundle_means,

@@ -10,10 +10,10 @@ says *how*, on the policy's own parameters and optimisers:
   forward pass, the backward pass and Adam's step, on the same tensors;
 - :class:`ObGDLearner`: autograd and the overshooting-bounded step of
   :class:`~sb3_tocla.common.obgd.ObGD`, with eligibility traces for the backward view, and its
-  compiled twin :class:`~sb3_tocla.common.fast_recipe.CompiledObGDLearner` (the streaming recipe's
+  compiled twin :class:`~sb3_tocla.common.compiled_obgd.CompiledObGDLearner` (the streaming recipe's
   networks: layer norm, LeakyReLU, a learned sigma).
 
-:func:`make_learner` chooses between them once, when ``learn()`` starts. Both take raw
+:func:`~sb3_tocla.common.learner_choice.make_learner` chooses between them once, when ``learn()`` starts. Both take raw
 observations (the policy's scaling is applied inside) and never step on a non-finite loss; the loop
 checks what they return and raises :class:`DivergenceError`.
 """
@@ -31,7 +31,7 @@ from sb3_tocla.common.fast_mlp import FastMLP, unsupported_reason
 from sb3_tocla.common.obgd import ObGD, check_trace_decay
 from sb3_tocla.common.policies import OnlineActorCriticPolicy
 
-__all__ = ["AutogradLearner", "CompiledLearner", "DivergenceError", "Learner", "ObGDLearner", "make_learner"]
+__all__ = ["AutogradLearner", "CompiledLearner", "DivergenceError", "Learner", "ObGDLearner", "compiled_unsupported_reason"]
 
 
 class DivergenceError(FloatingPointError):
@@ -378,31 +378,3 @@ def compiled_unsupported_reason(policy: OnlineActorCriticPolicy) -> str | None:
         if reason is not None:
             return f"{name}: {reason}"
     return None
-
-
-def make_learner(policy: OnlineActorCriticPolicy, trace_decay: float = 0.0) -> tuple[Learner, str | None]:
-    """
-    For ObGD optimisers the compiled ObGD learner where the policy allows it, else the autograd ObGD
-    one; for the others the compiled learner where the policy allows it, else the autograd one.
-
-    Call it again after the parameters or optimiser states were replaced (load, ``set_parameters``):
-    the compiled learner holds views of them.
-
-    :param policy: the policy
-    :param trace_decay: the eligibility traces' decay gamma * lambda (ObGD only; 0 for none)
-    :return: the learner, and why the compiled one does not apply (None when it does)
-    """
-    trace_decay = check_trace_decay(trace_decay)
-    obgd = [isinstance(o, ObGD) for o in (policy.actor_optimizer, policy.critic_optimizer)]
-    if any(obgd):
-        if not all(obgd):
-            raise ValueError("optimizer_class: ObGD must be the optimiser of both networks")
-        # imported here: the compiled ObGD learner builds on ObGDLearner, in this module
-        from sb3_tocla.common.fast_recipe import CompiledObGDLearner, compiled_obgd_unsupported_reason
-
-        reason = compiled_obgd_unsupported_reason(policy)
-        return (ObGDLearner(policy, trace_decay) if reason is not None else CompiledObGDLearner(policy, trace_decay)), reason
-    if trace_decay > 0.0:
-        raise ValueError("eligibility traces need ObGD as the optimiser (policy_kwargs optimizer_class=ObGD)")
-    reason = compiled_unsupported_reason(policy)
-    return (AutogradLearner(policy) if reason is not None else CompiledLearner(policy)), reason

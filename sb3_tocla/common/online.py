@@ -41,7 +41,8 @@ from sb3_tocla.common.checks import (
     check_saved_by,
     check_spaces,
 )
-from sb3_tocla.common.learners import DivergenceError, Learner, ObGDLearner, make_learner
+from sb3_tocla.common.learner_choice import make_learner
+from sb3_tocla.common.learners import DivergenceError, Learner, ObGDLearner
 from sb3_tocla.common.normalization import ReturnScaler
 from sb3_tocla.common.obgd import ObGD
 from sb3_tocla.common.policies import MAX_SCALED_BOUND, OBSERVATION_NORMALIZATIONS, OnlineActorCriticPolicy
