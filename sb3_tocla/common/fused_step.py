@@ -32,8 +32,8 @@ import numpy as np
 from numba.core import types
 from numba.experimental import structref
 
-from sb3_tocla.common.fast_lambda_return import KBoundedState, kbounded_step, one_step_target
 from sb3_tocla.common.compiled_obgd import CompiledObGDLearner
+from sb3_tocla.common.fast_lambda_return import KBoundedState, kbounded_step, one_step_target
 from sb3_tocla.common.fast_recipe import (
     _INVALID_NORMAL,
     _bundle_actor_step,

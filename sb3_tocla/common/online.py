@@ -13,11 +13,7 @@ from __future__ import annotations
 import contextlib
 import io
 import math
-import os
 import pathlib
-import sys
-import time
-import warnings
 from collections import deque
 from collections.abc import Iterable, Iterator, Sequence
 from typing import Any, ClassVar, Protocol, TypeVar
@@ -28,25 +24,21 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
-from stable_baselines3.common.utils import FloatSchedule, safe_mean
+from stable_baselines3.common.utils import FloatSchedule
 from stable_baselines3.common.vec_env import VecEnv
 
+from sb3_tocla.common.arguments import check_policy, loop_arguments
 from sb3_tocla.common.checks import (
-    FLATTEN_ADVICE,
-    check_bool,
-    check_integer,
     check_learning_rate,
-    check_positive,
-    check_range,
     check_saved_by,
     check_spaces,
 )
 from sb3_tocla.common.learner_choice import make_learner
 from sb3_tocla.common.learners import DivergenceError, Learner, ObGDLearner
 from sb3_tocla.common.normalization import ReturnScaler
-from sb3_tocla.common.obgd import ObGD
-from sb3_tocla.common.policies import MAX_SCALED_BOUND, OBSERVATION_NORMALIZATIONS, OnlineActorCriticPolicy
-from sb3_tocla.common.recipes import recipe_policy_kwargs, recipe_settings
+from sb3_tocla.common.policies import MAX_SCALED_BOUND, OnlineActorCriticPolicy
+from sb3_tocla.common.recipes import recipe_settings
+from sb3_tocla.common.train_log import TrainLogging
 
 __all__ = ["DivergenceError", "OnlineActorCritic", "ReturnEstimator"]
 
@@ -100,7 +92,7 @@ def flush_denormals() -> Iterator[None]:
         th.set_flush_denormal(previous)
 
 
-class OnlineActorCritic(BaseAlgorithm):
+class OnlineActorCritic(TrainLogging, BaseAlgorithm):
     """
     Base class of the online actor-critic algorithms, with no rollout or replay buffer.
 
@@ -176,73 +168,38 @@ class OnlineActorCritic(BaseAlgorithm):
         scale_rewards: bool | None = None,
         recipe: str | None = None,
     ) -> None:
-        # the arguments left at None take the recipe's values (the paper's without one)
+        # the arguments left at None take the recipe's values (the paper's without one); checked before the env is made
         self.recipe = recipe
         self._settings = recipe_settings(recipe, self._paper_defaults)
-        learning_rates_given = actor_learning_rate is not None and critic_learning_rate is not None
-        actor_learning_rate = self._setting("actor_learning_rate", actor_learning_rate)
-        critic_learning_rate = self._setting("critic_learning_rate", critic_learning_rate)
-        exploration_std = self._setting("exploration_std", exploration_std)
-        exploration_decay = self._setting("exploration_decay", exploration_decay)
-        exploration_std_min = self._setting("exploration_std_min", exploration_std_min)
-        exploration_decay_per = self._setting("exploration_decay_per", exploration_decay_per)
-        normalize_observations = self._setting("normalize_observations", normalize_observations)
-        scale_rewards = self._setting("scale_rewards", scale_rewards)
-        if policy in ("MultiInputPolicy", "CnnPolicy"):
-            raise ValueError(f"{type(self).__name__} has no {policy!r}, only 'MlpPolicy': {FLATTEN_ADVICE}")
-        if isinstance(policy, str) and policy not in self.policy_aliases:
-            raise ValueError(f"policy must be one of {sorted(self.policy_aliases)} or a policy class, got {policy!r}")
-        if not isinstance(policy, str) and not (isinstance(policy, type) and issubclass(policy, OnlineActorCriticPolicy)):
-            raise ValueError(f"policy must be 'MlpPolicy' or a subclass of OnlineActorCriticPolicy, got {policy!r}")
-        # checked before the env is made: a bad value fails at once
-        check_learning_rate("actor_learning_rate", actor_learning_rate)
-        check_learning_rate("critic_learning_rate", critic_learning_rate)
-        check_range("gamma", gamma, 0.0, 1.0)
-        check_positive("exploration_std", exploration_std)
-        check_positive("exploration_std_min", exploration_std_min)
-        if exploration_std_min > exploration_std:
-            raise ValueError(
-                f"exploration_std_min must be at most exploration_std ({exploration_std!r}), got {exploration_std_min!r}"
-            )
-        check_range("exploration_decay", exploration_decay, 0.0, 1.0, low_open=True)
-        if not any(
-            normalize_observations is v or (isinstance(v, str) and normalize_observations == v)
-            for v in OBSERVATION_NORMALIZATIONS
-        ):
-            raise ValueError(
-                f"normalize_observations must be True, False, 'bounds', 'running' or 'none', got {normalize_observations!r}"
-            )
-        if exploration_decay_per not in ("episode", "step"):
-            raise ValueError(f"exploration_decay_per must be 'episode' or 'step', got {exploration_decay_per!r}")
-        check_bool("scale_rewards", scale_rewards)
-        check_bool("bootstrap_time_limits", bootstrap_time_limits)
-        check_integer("stats_window_size", stats_window_size, 1)
-        check_integer("verbose", verbose, 0)
-        if seed is not None:
-            check_integer("seed", seed, 0)
-        if tensorboard_log is not None and not isinstance(tensorboard_log, (str, os.PathLike)):
-            raise ValueError(f"tensorboard_log must be None or a folder path, got {tensorboard_log!r}")
-        if policy_kwargs is not None and not isinstance(policy_kwargs, dict):
-            raise ValueError(f"policy_kwargs must be None or a dict, got {policy_kwargs!r}")
-        policy_kwargs = recipe_policy_kwargs(recipe, self._actor_learns_from == "sampled", policy_kwargs)
-        optimizer_class = (policy_kwargs or {}).get("optimizer_class")
-        if (
-            recipe is not None
-            and not learning_rates_given
-            and isinstance(optimizer_class, type)
-            and not issubclass(optimizer_class, ObGD)
-        ):
-            warnings.warn(
-                f"recipe={recipe!r} with optimizer_class={optimizer_class.__name__}: the recipe's learning rates "
-                f"(actor {actor_learning_rate}, critic {critic_learning_rate}) are ObGD's step sizes; give "
-                "actor_learning_rate and critic_learning_rate for this optimiser",
-                stacklevel=3,
-            )
+        check_policy(type(self).__name__, policy, self.policy_aliases)
+        arguments = loop_arguments(
+            self._settings,
+            recipe,
+            self._actor_learns_from == "sampled",
+            dict(
+                actor_learning_rate=actor_learning_rate,
+                critic_learning_rate=critic_learning_rate,
+                gamma=gamma,
+                exploration_std=exploration_std,
+                exploration_decay=exploration_decay,
+                exploration_std_min=exploration_std_min,
+                exploration_decay_per=exploration_decay_per,
+                normalize_observations=normalize_observations,
+                scale_rewards=scale_rewards,
+                bootstrap_time_limits=bootstrap_time_limits,
+                stats_window_size=stats_window_size,
+                verbose=verbose,
+                seed=seed,
+                tensorboard_log=tensorboard_log,
+                policy_kwargs=policy_kwargs,
+            ),
+        )
+        actor_learning_rate, critic_learning_rate = arguments["actor_learning_rate"], arguments["critic_learning_rate"]
         super().__init__(
             policy=policy,
             env=env,
             learning_rate=actor_learning_rate,
-            policy_kwargs=policy_kwargs,
+            policy_kwargs=arguments["policy_kwargs"],
             stats_window_size=stats_window_size,
             tensorboard_log=tensorboard_log,
             verbose=verbose,
@@ -254,12 +211,12 @@ class OnlineActorCritic(BaseAlgorithm):
         self.actor_learning_rate = actor_learning_rate
         self.critic_learning_rate = critic_learning_rate
         self.gamma = gamma
-        self.exploration_std = exploration_std
-        self.exploration_decay = exploration_decay
-        self.exploration_std_min = exploration_std_min
-        self.normalize_observations = normalize_observations
-        self.exploration_decay_per = exploration_decay_per
-        self.scale_rewards = bool(scale_rewards)
+        self.exploration_std = arguments["exploration_std"]
+        self.exploration_decay = arguments["exploration_decay"]
+        self.exploration_std_min = arguments["exploration_std_min"]
+        self.normalize_observations = arguments["normalize_observations"]
+        self.exploration_decay_per = arguments["exploration_decay_per"]
+        self.scale_rewards = bool(arguments["scale_rewards"])
         self.bootstrap_time_limits = bool(bootstrap_time_limits)  # a numpy bool as a plain one
         #: the running statistics of the discounted return (``scale_rewards``); saved with the model
         self._reward_scaler: ReturnScaler | None = None
@@ -360,9 +317,6 @@ class OnlineActorCritic(BaseAlgorithm):
         :param next_obs: S' (the terminal observation where a time limit's end is bootstrapped)
         :param terminated: whether V(S') counts as 0, per env
         """
-
-    def _train_log_extras(self) -> None:
-        """Record algorithm-specific ``train/`` values (called when logs are dumped)."""
 
     def _on_episode_end(self, env_index: int) -> None:
         """
@@ -798,10 +752,6 @@ class OnlineActorCritic(BaseAlgorithm):
             self._count_learned_std(acted_std)
         return self._finish_step(new_obs, dones, callback, locals())
 
-    def _count_learned_std(self, mean_std: float) -> None:
-        self._stats["learned_std"] += mean_std
-        self._stats["learned_std_steps"] += 1
-
     def _finish_step(self, new_obs: np.ndarray, dones: np.ndarray, callback: BaseCallback, step_locals: dict) -> bool:
         """The end of a step: the next observation, and the callbacks (which see the step's locals)."""
         self._last_obs = new_obs  # type: ignore[assignment]
@@ -912,11 +862,6 @@ class OnlineActorCritic(BaseAlgorithm):
         self._count_actor_step(actor_loss)
         return True
 
-    def _count_actor_step(self, actor_loss: float) -> None:
-        self._n_actor_updates += 1
-        self._stats["actor_loss"] += actor_loss
-        self._stats["actor_steps"] += 1
-
     def _check_finite(
         self, finite: bool, network: str, what: str, value: object, step: int | None = None, hint: bool = True
     ) -> None:
@@ -934,54 +879,3 @@ class OnlineActorCritic(BaseAlgorithm):
             advice = f" Try a smaller {network}_learning_rate." if hint else ""
             step = self.num_timesteps if step is None else step
             raise DivergenceError(f"The {network} diverged at step {step}: {what} {value}.{advice}")
-
-    # ---- logging -----------------------------------------------------------------------------------
-
-    def _reset_train_stats(self) -> None:
-        self._stats = dict.fromkeys(
-            (
-                "critic_loss",
-                "td_error",
-                "positive",
-                "samples",
-                "actor_loss",
-                "actor_steps",
-                "learned_std",
-                "learned_std_steps",
-            ),
-            0.0,
-        )
-
-    def dump_logs(self) -> None:
-        """Write the rollout, time and train statistics gathered since the last dump."""
-        assert self.ep_info_buffer is not None and self.exploration_stds is not None
-        time_elapsed = max((time.time_ns() - self.start_time) / 1e9, sys.float_info.epsilon)
-        fps = int((self.num_timesteps - self._num_timesteps_at_start) / time_elapsed)
-        self.logger.record("time/episodes", self._episode_num, exclude="tensorboard")
-        if len(self.ep_info_buffer) > 0 and len(self.ep_info_buffer[0]) > 0:
-            self.logger.record("rollout/ep_rew_mean", safe_mean([ep_info["r"] for ep_info in self.ep_info_buffer]))
-            self.logger.record("rollout/ep_len_mean", safe_mean([ep_info["l"] for ep_info in self.ep_info_buffer]))
-        if self.ep_success_buffer:
-            self.logger.record("rollout/success_rate", safe_mean(self.ep_success_buffer))
-        self.logger.record("time/fps", fps)
-        self.logger.record("time/time_elapsed", int(time_elapsed), exclude="tensorboard")
-        self.logger.record("time/total_timesteps", self.num_timesteps, exclude="tensorboard")
-
-        stats = self._stats
-        if stats["samples"] > 0:
-            self.logger.record("train/critic_loss", stats["critic_loss"] / stats["samples"])
-            self.logger.record("train/td_error", stats["td_error"] / stats["samples"])
-            if self._logs_update_fraction:
-                self.logger.record("train/actor_update_fraction", stats["positive"] / stats["samples"])
-        if stats["actor_steps"] > 0:
-            self.logger.record("train/actor_loss", stats["actor_loss"] / stats["actor_steps"])
-        if stats["learned_std_steps"] > 0:  # the mean of the learned sigma(S) acted with
-            self.logger.record("train/exploration_std", stats["learned_std"] / stats["learned_std_steps"])
-        else:
-            self.logger.record("train/exploration_std", float(np.mean(self.exploration_stds)))
-        self.logger.record("train/actor_learning_rate", self.actor_lr_schedule(self._current_progress_remaining))
-        self.logger.record("train/critic_learning_rate", self.critic_lr_schedule(self._current_progress_remaining))
-        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        self._train_log_extras()
-        self._reset_train_stats()
-        self.logger.dump(step=self.num_timesteps)
