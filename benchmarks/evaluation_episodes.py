@@ -22,7 +22,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-from sb3_tocla.zoo import comparison
+from sb3_tocla.zoo import ALGORITHMS, layout
 from sb3_tocla.zoo import suite as suite_tasks
 
 
@@ -71,8 +71,8 @@ def suite_figures(folder: Path, algos: list[str]) -> dict[str, dict[str, dict[st
         for algo in algos:
             for seed_folder in sorted((folder / env).glob("runs/seed_*"), key=lambda p: int(p.name.split("_")[1])):
                 seed = int(seed_folder.name.split("_")[1])
-                run_folder = comparison._run_folder(folder / env, seed, algo)
-                npz = comparison._zoo_log(run_folder, env) / "evaluations.npz"
+                run_folder = layout.run_folder(folder / env, seed, algo)
+                npz = layout.zoo_log(run_folder, env) / "evaluations.npz"
                 if not (run_folder / "run.json").exists() or not npz.exists():
                     continue
                 with np.load(npz) as evaluations:
@@ -88,7 +88,7 @@ def suite_figures(folder: Path, algos: list[str]) -> dict[str, dict[str, dict[st
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--folder", type=Path, default=Path("results/benchmark"), help="the suite's folder")
-    parser.add_argument("--algos", nargs="+", default=list(comparison.ALGORITHMS), help="the algorithms' Zoo names")
+    parser.add_argument("--algos", nargs="+", default=list(ALGORITHMS), help="the algorithms' Zoo names")
     parser.add_argument("--output", type=Path, default=None, help="the JSON file of the figures")
     args = parser.parse_args()
     figures = suite_figures(args.folder, args.algos)

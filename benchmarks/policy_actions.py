@@ -29,7 +29,7 @@ from rl_zoo3.utils import get_wrapper_class
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-from sb3_tocla.zoo import comparison
+from sb3_tocla.zoo import ALGORITHMS, layout
 from sb3_tocla.zoo import suite as suite_tasks
 
 
@@ -91,7 +91,7 @@ def play(model_path: Path, algo: str, env: str, episodes: int = 1, seed: int = 0
     if statistics.exists():
         venv = VecNormalize.load(str(statistics), venv)
         venv.training, venv.norm_reward = False, False
-    model = comparison.ALGORITHMS[comparison._zoo_algo(algo)].load(model_path, device="cpu")
+    model = ALGORITHMS[layout.zoo_algo(algo)].load(model_path, device="cpu")
     actions, returns, lengths = [], [], []
     venv.seed(seed)
     obs = venv.reset()
@@ -112,7 +112,7 @@ def play(model_path: Path, algo: str, env: str, episodes: int = 1, seed: int = 0
 def _run_folders(task: Path, algo: str) -> list[tuple[str, Path]]:
     # (seed_<s>, the run's folder) of an algorithm in a task's comparison folder, seed by seed
     seeds = sorted(int(path.name.split("_")[1]) for path in task.glob("runs/seed_*"))
-    return [(f"seed_{seed}", comparison._run_folder(task, seed, algo)) for seed in seeds]
+    return [(f"seed_{seed}", layout.run_folder(task, seed, algo)) for seed in seeds]
 
 
 def _nothing_found(folder: Path, envs: list[str], algos: list[str]) -> str:
@@ -123,7 +123,7 @@ def _nothing_found(folder: Path, envs: list[str], algos: list[str]) -> str:
     finished = [
         (algo, env)
         for env in envs
-        for algo in dict.fromkeys([*algos, *comparison.ALGOS])
+        for algo in dict.fromkeys([*algos, *layout.ALGOS])
         if any((run / "run.json").exists() for _, run in _run_folders(folder / env, algo))
     ]
     asked = [f"{algo} on {env}" for algo, env in finished if algo in algos]
@@ -139,7 +139,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--folder", type=Path, default=Path("results/benchmark"), help="the suite's folder")
     parser.add_argument("--envs", nargs="+", default=list(suite_tasks.SUITE), help="the tasks")
-    parser.add_argument("--algos", nargs="+", default=list(comparison.PAPER_VARIANTS), help="the algorithms' Zoo names")
+    parser.add_argument("--algos", nargs="+", default=list(layout.PAPER_VARIANTS), help="the algorithms' Zoo names")
     parser.add_argument("--episodes", type=int, default=1, help="deterministic episodes a run")
     parser.add_argument("--output", type=Path, default=None, help="the JSON file of the figures")
     args = parser.parse_args()
@@ -148,7 +148,7 @@ def main() -> None:
     for env in args.envs:
         for algo in args.algos:
             for seed, run_folder in _run_folders(args.folder / env, algo):
-                model_path = comparison._zoo_log(run_folder, env) / f"{env}.zip"
+                model_path = layout.zoo_log(run_folder, env) / f"{env}.zip"
                 if not (run_folder / "run.json").exists() or not model_path.exists():
                     continue
                 f = play(model_path, algo, env, episodes=args.episodes)

@@ -38,7 +38,9 @@ import gymnasium as gym
 import numpy as np
 
 from sb3_tocla.zoo import suite as suite_tasks
-from sb3_tocla.zoo.suite_report import _runs, eval_at, normalised
+from sb3_tocla.zoo.curves import eval_at
+from sb3_tocla.zoo.layout import load_runs
+from sb3_tocla.zoo.suite_report import normalised
 
 #: the share of the budget, at its end, whose evaluations are averaged
 LAST_SHARE = 0.25
@@ -74,7 +76,7 @@ def scores(folder: Path, env: str, algo: str) -> dict[int, tuple[float, float, f
     result = {}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        runs = _runs(folder / env, env, algo) if (folder / env).exists() else []
+        runs = load_runs(folder / env, env, algo) if (folder / env).exists() else []
     for run in runs:
         steps, returns = np.asarray(run["eval_steps"]), np.asarray(run["eval_returns"])
         last = returns[(steps > (1 - LAST_SHARE) * budget) & (steps <= budget)]

@@ -23,7 +23,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sb3_tocla.zoo import comparison
+from sb3_tocla.zoo import comparison, layout
+from sb3_tocla.zoo import runner as zoo_runner
 
 ENV = "Pendulum-v1"
 
@@ -42,10 +43,10 @@ SETTINGS = {"env": ENV, "steps": 1000, "eval_freq": 500, "eval_episodes": 1}
 
 
 def fake_zoo(settings: dict, algo: str, seed: int, output: Path, seconds: float = 0.0) -> list[str]:
-    """In place of ``comparison._command``: a "Zoo run" that leaves a finished run's files, writes its
+    """In place of ``runner._command``: a "Zoo run" that leaves a finished run's files, writes its
     process id beside its log (``<algo>.pid``) and sleeps ``seconds``."""
-    folder = comparison._run_folder(output, seed, algo)
-    log = comparison._zoo_log(folder, settings["env"])
+    folder = layout.run_folder(output, seed, algo)
+    log = layout.zoo_log(folder, settings["env"])
     monitor = "#{}\nr,l,t\n" + "".join(f"{-1500 + 100 * k}.0,200,{k + 1}.0\n" for k in range(5))
     code = f"""
 import os, time
@@ -67,7 +68,7 @@ time.sleep({seconds})
 def runner(argv: list[str]) -> None:
     """A runner whose runs are in progress for a minute (the process of :func:`start_runner`):
     ``comparison.main(argv)``, or with ``dask`` first on a Dask cluster of its own."""
-    comparison._command = functools.partial(fake_zoo, seconds=60.0)
+    zoo_runner._command = functools.partial(fake_zoo, seconds=60.0)
     if argv[0] != "dask":
         comparison.main(argv)
         return
@@ -147,7 +148,7 @@ def test_a_second_runner_on_a_folder_in_use_is_refused_naming_the_process(tmp_pa
     first, _ = start_runner(argv, task)
     run, log = task / "runs" / "seed_0" / "tocla", task / "runs" / "seed_0" / "tocla.log"
 
-    monkeypatch.setattr(comparison, "_command", fake_zoo)
+    monkeypatch.setattr(zoo_runner, "_command", fake_zoo)
     with pytest.raises(SystemExit) as refusal:
         comparison.main(argv)
     message = str(refusal.value)
@@ -164,7 +165,7 @@ def test_a_killed_runner_leaves_no_lock_and_its_run_in_progress_is_left_to_it(tm
     first.kill()  # SIGKILL: no clean-up; its Zoo process, in a session of its own, goes on
     first.wait()
 
-    monkeypatch.setattr(comparison, "_command", fake_zoo)
+    monkeypatch.setattr(zoo_runner, "_command", fake_zoo)
     jobs = [comparison.Job(output, SETTINGS, "tocla", seed) for seed in range(2)]
     with pytest.warns(
         UserWarning, match=re.escape(f"{ENV} tocla seed 0: left to the process that runs it, its log {log} is held")
@@ -184,7 +185,7 @@ def test_a_killed_runner_leaves_no_lock_and_its_run_in_progress_is_left_to_it(tm
 def test_a_dask_runner_holds_its_folder_and_a_run_going_on_a_worker_is_left_to_it(tmp_path, start_runner, monkeypatch):
     output = tmp_path / "c"
     first, _ = start_runner(["dask", *setup(output)], output)
-    monkeypatch.setattr(comparison, "_command", fake_zoo)
+    monkeypatch.setattr(zoo_runner, "_command", fake_zoo)
     log = output / "runs" / "seed_0" / "tocla.log"
     with dask_cluster() as address:
         refusal = f"{output} is in use by another runner of the comparison, process {first.pid}"
@@ -209,7 +210,7 @@ BROKEN = {
 
 @pytest.mark.parametrize("how", list(BROKEN))
 def test_a_run_whose_record_cannot_be_read_runs_again_and_its_file_is_kept(tmp_path, monkeypatch, capsys, how):
-    monkeypatch.setattr(comparison, "_command", fake_zoo)
+    monkeypatch.setattr(zoo_runner, "_command", fake_zoo)
     output = tmp_path / "c"
     argv = setup(output)
     comparison.main(argv)
@@ -243,7 +244,7 @@ def _break(path: Path, how: str) -> None:
 @pytest.mark.parametrize("how", list(BROKEN))
 @pytest.mark.parametrize("name", ["run.json", f"{ENV}_1/0.monitor.csv", f"{ENV}_1/evaluations.npz"])
 def test_the_report_names_a_file_it_cannot_read(tmp_path, monkeypatch, name, how):
-    monkeypatch.setattr(comparison, "_command", fake_zoo)
+    monkeypatch.setattr(zoo_runner, "_command", fake_zoo)
     output = tmp_path / "c"
     comparison.main(setup(output, seeds=2))
     path = output / "runs" / "seed_1" / "tocla" / name
@@ -260,7 +261,7 @@ def test_the_report_names_a_file_it_cannot_read(tmp_path, monkeypatch, name, how
 def test_the_suite_report_names_a_record_it_cannot_read(tmp_path, monkeypatch):
     from sb3_tocla.zoo import suite_report
 
-    monkeypatch.setattr(comparison, "_command", fake_zoo)
+    monkeypatch.setattr(zoo_runner, "_command", fake_zoo)
     # the aggregates over tasks (seconds of bootstrap) are not what is tested here
     monkeypatch.setattr(suite_report, "_aggregates", lambda *args: ({}, None, []))
     output = tmp_path / "s"
@@ -277,7 +278,7 @@ def test_the_suite_report_names_a_record_it_cannot_read(tmp_path, monkeypatch):
 
 
 def test_a_comparison_record_that_cannot_be_read_is_rebuilt_from_the_runs(tmp_path, monkeypatch, capsys):
-    monkeypatch.setattr(comparison, "_command", fake_zoo)
+    monkeypatch.setattr(zoo_runner, "_command", fake_zoo)
     output = tmp_path / "c"
     argv = setup(output, seeds=2)
     comparison.main(argv)
@@ -303,7 +304,7 @@ def test_a_comparison_record_that_cannot_be_read_is_rebuilt_from_the_runs(tmp_pa
 
 
 def test_a_comparison_record_that_cannot_be_read_and_no_run_to_rebuild_it_is_refused(tmp_path, monkeypatch):
-    monkeypatch.setattr(comparison, "_command", fake_zoo)
+    monkeypatch.setattr(zoo_runner, "_command", fake_zoo)
     output = tmp_path / "c"
     output.mkdir()
     path = output / "comparison.json"
@@ -346,7 +347,7 @@ def test_the_suite_report_only_with_nothing_to_report_is_refused(tmp_path, wall_
 
 def test_the_fake_zoo_leaves_what_the_report_reads(tmp_path, monkeypatch):
     # the tests above rest on it: a finished run of the fake is read as a Zoo run is
-    monkeypatch.setattr(comparison, "_command", fake_zoo)
+    monkeypatch.setattr(zoo_runner, "_command", fake_zoo)
     assert comparison.run_all(tmp_path, ["tocla"], [0], SETTINGS, verbose=0) == 0
     run = comparison.load_run(tmp_path, 0, "tocla", ENV)
     assert run["eval_steps"].tolist() == [500, 1000] and np.allclose(run["eval_returns"], [-1200.0, -1000.0])

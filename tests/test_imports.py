@@ -7,12 +7,8 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("sb3_tocla", "gega")
 
 #: the circles still to be broken (each as its sorted modules): the compiled step reads the model it
-#: steps (issue 27: an explicit state object), the suite's report reads the runner's private names (issue
-#: 27: a module of the run layout). A new circle fails the test; a broken one must go from here.
-KNOWN_CIRCLES = {
-    ("sb3_tocla.common.fused_step", "sb3_tocla.common.online"),
-    ("sb3_tocla.zoo.comparison", "sb3_tocla.zoo.suite_report"),
-}
+#: steps (issue 27: an explicit state object). A new circle fails the test; a broken one must go from here.
+KNOWN_CIRCLES = {("sb3_tocla.common.fused_step", "sb3_tocla.common.online")}
 
 
 def module_name(path: Path) -> str:

@@ -12,7 +12,7 @@ from sb3_tocla.stream_ac import StreamAC
 from sb3_tocla.tuning import cli as tuning_cli
 from sb3_tocla.tuning import paper_genes, sb3_fitness
 from sb3_tocla.zoo import ALGORITHMS as ZOO_ALGORITHMS
-from sb3_tocla.zoo import comparison
+from sb3_tocla.zoo import layout
 
 SPECS = list(registry.ALGORITHMS.values())
 
@@ -94,4 +94,4 @@ def test_tuning_experiments_and_zoo_read_the_registry():
     assert set(algo.choices) == set(sb3_fitness.ALGORITHMS)
     # the Zoo
     assert {**{spec.zoo_name: spec.algorithm_class for spec in SPECS}, "stream_ac": StreamAC} == ZOO_ALGORITHMS
-    assert comparison.ALGOS[: len(ZOO_ALGORITHMS)] == tuple(ZOO_ALGORITHMS)
+    assert layout.ALGOS[: len(ZOO_ALGORITHMS)] == tuple(ZOO_ALGORITHMS)

@@ -8,18 +8,16 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from sb3_tocla.zoo import comparison
+from sb3_tocla.zoo import layout
 from sb3_tocla.zoo import suite as suite_tasks
+from sb3_tocla.zoo.curves import eval_at, eval_within, wall_time_at
 from sb3_tocla.zoo.suite_report import (
-    eval_at,
-    eval_within,
     headline_table,
     machines_cell,
     normalised,
     seeds_table,
     suite_report,
     t_interval,
-    wall_time_at,
 )
 
 
@@ -59,7 +57,7 @@ def test_eval_within_takes_the_last_evaluation_within_the_seconds():
 def _fake_run(folder, env, algo, seed, finals, steps_per_s=1000.0, steps=None):
     # a finished run as the comparison records it: run.json, the Monitor file and evaluations.npz (steps: the task's
     # budget unless given)
-    run = comparison._run_folder(folder, seed, algo)
+    run = layout.run_folder(folder, seed, algo)
     log = run / f"{env}_1"
     log.mkdir(parents=True)
     budget = steps or suite_tasks.SUITE[env]

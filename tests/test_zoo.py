@@ -21,7 +21,7 @@ from sb3_tocla import TOCLA
 from sb3_tocla.experiments.paper import TABLE_III
 from sb3_tocla.tuning.search_spaces import LEARNING_RATE_RANGE
 from sb3_tocla.version import __version__
-from sb3_tocla.zoo import ALGORITHMS, _train_args, comparison, hyperparams_file, main, register, sample_params
+from sb3_tocla.zoo import ALGORITHMS, _train_args, comparison, hyperparams_file, layout, main, register, runner, sample_params
 from sb3_tocla.zoo import suite as suite_tasks
 from sb3_tocla.zoo.curves import RunCurve, merge_episodes, return_at, solve_step, training_curve
 from sb3_tocla.zoo.suite import LONG_RUNS, SUITE, eval_freq, run_steps
@@ -408,10 +408,10 @@ def test_the_suite_runs_on_a_dask_cluster(tmp_path):
 def _sleeping_runs(monkeypatch, seconds: float) -> None:
     # every run's "Zoo process" makes its run folder, sleeps and ends with status 0 (then run.json is written)
     def command(settings, algo, seed, output):
-        folder = comparison._run_folder(output, seed, algo)
+        folder = layout.run_folder(output, seed, algo)
         return [sys.executable, "-c", f"import os, time; os.makedirs({str(folder)!r}); time.sleep({seconds})"]
 
-    monkeypatch.setattr(comparison, "_command", command)
+    monkeypatch.setattr(runner, "_command", command)
 
 
 def test_a_drain_lets_the_runs_in_progress_finish_and_starts_no_more(tmp_path, monkeypatch):
@@ -606,12 +606,12 @@ def test_stop_training_after_ends_learn_on_time():
 
 def test_hyperparameter_overrides_go_to_every_run_and_are_settings(tmp_path):
     settings = {"env": ENV, "steps": 100, "eval_freq": 50, "eval_episodes": 1, "hyperparams": ["bootstrap_time_limits:True"]}
-    command = comparison._command(settings, "tocla", 0, tmp_path)
+    command = runner._command(settings, "tocla", 0, tmp_path)
     assert command[-2:] == ["--hyperparams", "bootstrap_time_limits:True"]
-    assert "--hyperparams" not in comparison._command({**settings, "hyperparams": []}, "tocla", 0, tmp_path)
-    comparison._check_settings(tmp_path, settings)
+    assert "--hyperparams" not in runner._command({**settings, "hyperparams": []}, "tocla", 0, tmp_path)
+    runner._check_settings(tmp_path, settings)
     with pytest.raises(SystemExit, match=r"hyperparams=\['bootstrap_time_limits:True'\] \(asked \[\]\)"):
-        comparison._check_settings(tmp_path, {k: v for k, v in settings.items() if k != "hyperparams"})
+        runner._check_settings(tmp_path, {k: v for k, v in settings.items() if k != "hyperparams"})
 
 
 def test_sb3_algorithms_get_the_zoos_v4_hyperparameters_on_the_v5_tasks(tmp_path):
@@ -623,7 +623,7 @@ def test_sb3_algorithms_get_the_zoos_v4_hyperparameters_on_the_v5_tasks(tmp_path
         ours = yaml.safe_load((hyperparams_file("tocla").parent / "sb3" / f"{algo}.yml").read_text())
         assert ours == {f"{t}-v5": theirs[f"{t}-v4"] for t in ("Hopper", "Walker2d", "HalfCheetah", "Ant")}
         settings = {"env": "Hopper-v5", "steps": 100, "eval_freq": 50, "eval_episodes": 1}
-        command = comparison._command(settings, algo, 0, tmp_path)
+        command = runner._command(settings, algo, 0, tmp_path)
         assert command[command.index("--conf-file") + 1].endswith(f"sb3/{algo}.yml")
         # elsewhere the Zoo's own file, as its train finds it
-        assert "--conf-file" not in comparison._command({**settings, "env": "Pendulum-v1"}, algo, 0, tmp_path)
+        assert "--conf-file" not in runner._command({**settings, "env": "Pendulum-v1"}, algo, 0, tmp_path)

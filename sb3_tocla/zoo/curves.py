@@ -7,15 +7,19 @@ environments (the Zoo's A2C uses 4) the episodes of all of them are merged by th
 and the step count at the end of an episode is the sum of the lengths of the episodes ended so far,
 which leaves out the steps of the other environments' unfinished episodes (at most n_envs - 1
 episodes' worth).
+
+A run's evaluations are read at a budget of steps (:func:`eval_at`) or of wall-clock seconds
+(:func:`eval_within`, with the seconds of each evaluation from :func:`wall_time_at`).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["RunCurve", "merge_episodes", "return_at", "solve_step", "training_curve"]
+__all__ = ["RunCurve", "eval_at", "eval_within", "merge_episodes", "return_at", "solve_step", "training_curve", "wall_time_at"]
 
 #: episodes in the moving average of the training return, as the paper's "last 10 episodes"
 WINDOW = 10
@@ -114,3 +118,42 @@ def training_curve(run: RunCurve, grid: Sequence[int], window: int = WINDOW) -> 
     :return: one training return per budget (NaN before the first episode ends)
     """
     return np.array([return_at(run, int(budget), window) for budget in grid])
+
+
+def eval_at(eval_steps: np.ndarray, eval_returns: np.ndarray, budget: int) -> float:
+    """
+    The evaluation return at a budget: that of the last evaluation at or before it (NaN if none).
+
+    :param eval_steps: the steps of the evaluations, increasing
+    :param eval_returns: the mean return of each evaluation
+    :param budget: the steps
+    :return: the evaluation return
+    """
+    within = np.flatnonzero(np.asarray(eval_steps) <= budget)
+    return float(np.asarray(eval_returns)[within[-1]]) if within.size else math.nan
+
+
+def wall_time_at(steps: np.ndarray, monitor_steps: np.ndarray, monitor_times: np.ndarray) -> np.ndarray:
+    """
+    The wall-clock seconds of a run at given steps, interpolated between its episodes' ends (the
+    Monitor file's ``t``, seconds since the env was made, at each episode's cumulative step count).
+
+    :param steps: the steps (the evaluations')
+    :param monitor_steps: the cumulative steps at each episode's end
+    :param monitor_times: the seconds at each episode's end
+    :return: the seconds at each of ``steps``
+    """
+    return np.interp(steps, np.concatenate([[0], monitor_steps]), np.concatenate([[0.0], monitor_times]))
+
+
+def eval_within(eval_wall_s: np.ndarray, eval_returns: np.ndarray, seconds: float) -> float:
+    """
+    The last evaluation a run made within a wall-clock budget (NaN if none).
+
+    :param eval_wall_s: the wall-clock seconds of each evaluation
+    :param eval_returns: the mean return of each evaluation
+    :param seconds: the budget
+    :return: the evaluation return
+    """
+    within = np.flatnonzero(np.asarray(eval_wall_s) <= seconds)
+    return float(eval_returns[within[-1]]) if within.size else math.nan

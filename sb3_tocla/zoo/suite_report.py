@@ -7,8 +7,9 @@ profiles), computed by the ``rliable`` library.
 
 Written into the suite's folder: ``benchmark.md`` (the tables), ``headline.md`` (the README's
 table), ``seeds.md`` (every seed's final evaluation), ``curves.png``, ``wall_clock.png``,
-``aggregates.png`` and ``summary.json``. The arithmetic of a row (the evaluations at a budget, the
-normalised score, a t interval) is in small functions with no plotting in them.
+``aggregates.png`` and ``summary.json``. The arithmetic of a row (the normalised score, a t
+interval; the evaluations at a budget of steps or of seconds, in :mod:`sb3_tocla.zoo.curves`) is in
+small functions with no plotting in them. The runs are read through :mod:`sb3_tocla.zoo.layout`.
 """
 
 from __future__ import annotations
@@ -22,35 +23,22 @@ from typing import Any
 
 import numpy as np
 
-from sb3_tocla.zoo import comparison
+from sb3_tocla.zoo import ALGORITHMS
 from sb3_tocla.zoo import suite as suite_tasks
+from sb3_tocla.zoo.curves import eval_at, eval_within
+from sb3_tocla.zoo.layout import ALGOS, PAPER_VARIANTS, json_default, label, load_runs, read_settings, wall_clock_folder
 
 __all__ = [
-    "eval_at",
-    "eval_within",
     "headline_table",
     "machines_cell",
     "normalised",
     "seeds_table",
     "suite_report",
     "t_interval",
-    "wall_time_at",
 ]
 
 #: the confidence of the curves' intervals and of the aggregates' bootstrap intervals
 CONFIDENCE = 0.95
-
-
-def eval_at(eval_steps: np.ndarray, eval_returns: np.ndarray, budget: int) -> float:
-    """
-    The evaluation return at a budget: that of the last evaluation at or before it (NaN if none).
-
-    :param eval_steps: the steps of the evaluations, increasing
-    :param eval_returns: the mean return of each evaluation
-    :param budget: the steps
-    """
-    within = np.flatnonzero(np.asarray(eval_steps) <= budget)
-    return float(np.asarray(eval_returns)[within[-1]]) if within.size else math.nan
 
 
 def normalised(score: float, env: str) -> float:
@@ -85,63 +73,6 @@ def t_interval(values: np.ndarray, confidence: float = CONFIDENCE) -> tuple[np.n
     return mean, quantile * values.std(axis=0, ddof=1) / math.sqrt(n)
 
 
-def wall_time_at(steps: np.ndarray, monitor_steps: np.ndarray, monitor_times: np.ndarray) -> np.ndarray:
-    """
-    The wall-clock seconds of a run at given steps, interpolated between its episodes' ends (the
-    Monitor file's ``t``, seconds since the env was made, at each episode's cumulative step count).
-
-    :param steps: the steps (the evaluations')
-    :param monitor_steps: the cumulative steps at each episode's end
-    :param monitor_times: the seconds at each episode's end
-    """
-    return np.interp(steps, np.concatenate([[0], monitor_steps]), np.concatenate([[0.0], monitor_times]))
-
-
-def eval_within(eval_wall_s: np.ndarray, eval_returns: np.ndarray, seconds: float) -> float:
-    """
-    The last evaluation a run made within a wall-clock budget (NaN if none).
-
-    :param eval_wall_s: the wall-clock seconds of each evaluation
-    :param eval_returns: the mean return of each evaluation
-    :param seconds: the budget
-    """
-    within = np.flatnonzero(np.asarray(eval_wall_s) <= seconds)
-    return float(eval_returns[within[-1]]) if within.size else math.nan
-
-
-def _runs(folder: Path, env: str, algo: str) -> list[dict[str, Any]]:
-    # the finished runs of one algorithm on one task, seed by seed, with each evaluation's wall time
-    runs = []
-    for seed_folder in sorted(folder.glob("runs/seed_*"), key=lambda p: int(p.name.split("_")[1])):
-        seed = int(seed_folder.name.split("_")[1])
-        run_folder = comparison._run_folder(folder, seed, algo)
-        if not (run_folder / "run.json").exists():
-            continue
-        log = comparison._zoo_log(run_folder, env)
-        monitors = sorted(log.glob("*.monitor.csv"))
-        if not monitors or not (log / "evaluations.npz").exists():
-            # a run stopped (by a wall-clock budget) before its first evaluation, or a folder not the Zoo's
-            warnings.warn(f"{run_folder} has no evaluation or no Monitor file: left out of the report", stacklevel=2)
-            continue
-        try:
-            record = comparison._read_record(run_folder / "run.json", ("steps", "steps_per_s"))
-        except ValueError as error:
-            warnings.warn(f"{error}: the run is left out of the report", stacklevel=2)
-            continue
-        run = comparison.load_run(folder, seed, algo, env)
-        if run is None:  # a file it cannot read, named in its warning
-            continue
-        _, lengths, times = comparison._read_monitor(monitors[0])
-        run["seed"] = seed
-        run["steps_per_s"] = float(record["steps_per_s"])
-        run["steps"] = int(record["steps"])
-        run["machine"] = record.get("machine", {}).get("cpu")  # None: a run from before run.json recorded it
-        run["eval_wall_s"] = wall_time_at(run["eval_steps"], np.cumsum(lengths), times)
-        run["monitor_steps"], run["monitor_times"] = np.cumsum(lengths), times
-        runs.append(run)
-    return runs
-
-
 def _cell(values: Sequence[float], digits: int = 0) -> str:
     values = np.asarray([v for v in values if not math.isnan(v)], dtype=float)
     if values.size == 0:
@@ -173,7 +104,7 @@ def _task_table(env: str, runs: dict[str, list[dict[str, Any]]]) -> tuple[list[s
         figures[algo] = dict(
             seeds=[r["seed"] for r in algo_runs], evaluation=finals, steps_per_s=steps_per_s, wall_time_s=wall
         )
-        cells = [comparison._label(algo), str(len(algo_runs)), *[_cell(finals[b]) for b in budgets]]
+        cells = [label(algo), str(len(algo_runs)), *[_cell(finals[b]) for b in budgets]]
         cells += [f"{np.median(steps_per_s):,.0f}", f"{np.median(wall):,.0f}"]
         lines.append("| " + " | ".join(cells) + " |")
     published = []
@@ -195,9 +126,9 @@ def _wall_clock_runs(output: Path, env: str) -> tuple[dict[str, list[dict[str, A
     # the finished wall-clock runs of SB3's algorithms on a task (comparison --suite --wall-clock), and their seconds
     runs, seconds = {}, 0.0
     for algo in suite_tasks.WALL_CLOCK_EVAL_FREQ:
-        folder = comparison.wall_clock_folder(output, env, algo)
-        settings = comparison._read_settings(folder)
-        if settings is not None and (algo_runs := _runs(folder, env, algo)):
+        folder = wall_clock_folder(output, env, algo)
+        settings = read_settings(folder)
+        if settings is not None and (algo_runs := load_runs(folder, env, algo)):
             runs[algo] = algo_runs
             seconds = max(seconds, float(settings["seconds"]))
     return runs, seconds
@@ -223,7 +154,7 @@ def _wall_clock_table(
         rates = [r["steps_per_s"] for r in algo_runs]
         machines = [r["machine"] for r in algo_runs]
         figures[algo] = {"seeds": [r["seed"] for r in algo_runs], "evaluation": returns, "steps": steps, "machines": machines}
-        cells = [comparison._label(algo), str(len(algo_runs)), _cell(returns)]
+        cells = [label(algo), str(len(algo_runs)), _cell(returns)]
         cells += [f"{np.median(steps):,.0f}", f"{np.median(rates):,.0f}", machines_cell(algo_runs)]
         lines.append("| " + " | ".join(cells) + " |")
     if len({r["machine"] for algo_runs in {**ours, **sb3}.values() for r in algo_runs}) > 1:
@@ -255,7 +186,7 @@ def _algorithm_table(algo: str, summary: dict[str, Any]) -> list[str]:
     # one algorithm of ours across the tasks: its evaluations, the seeds that solved, its row with the paper's
     # settings, and the RL Zoo's published PPO and SAC
     # (the paper's settings: of the paper's four only)
-    paper_settings = f"{algo}_paper" in comparison.PAPER_VARIANTS
+    paper_settings = f"{algo}_paper" in PAPER_VARIANTS
     header = ["task (budget)", "seeds", "evaluation at 10%", "at 50%", "at the budget", "seeds solved",
               *(["with the paper's settings"] if paper_settings else []), "RL Zoo PPO / SAC (published)"]  # fmt: skip
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
@@ -306,8 +237,8 @@ def headline_table(summary: dict[str, Any]) -> list[str]:
     :param summary: the summary :func:`suite_report` makes (or its ``summary.json``, read back)
     :return: the table's markdown lines
     """
-    ours = list(comparison.ALGORITHMS)
-    header = ["task (budget)", "seeds", *[comparison._label(a) for a in ours], "published: RL Zoo PPO / SAC (one run)"]
+    ours = list(ALGORITHMS)
+    header = ["task (budget)", "seeds", *[label(a) for a in ours], "published: RL Zoo PPO / SAC (one run)"]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for env, figures in summary["tasks"].items():
         budget = suite_tasks.SUITE[env]
@@ -349,9 +280,9 @@ def seeds_table(summary: dict[str, Any]) -> list[str]:
     :param summary: the summary :func:`suite_report` makes (or its ``summary.json``, read back)
     :return: the table's markdown lines
     """
-    ours = list(comparison.ALGORITHMS)
+    ours = list(ALGORITHMS)
     seeds = sorted({s for figures in summary["tasks"].values() for a in ours if a in figures for s in figures[a]["seeds"]})
-    header = ["task (budget)", *[comparison._label(a) for a in ours]]
+    header = ["task (budget)", *[label(a) for a in ours]]
     lines = [
         f"Final evaluation of each seed ({' / '.join(f'seed {s}' for s in seeds)}):",
         "",
@@ -432,7 +363,7 @@ def _aggregate_lines(aggregates: dict[str, Any], reps: int) -> list[str]:
     ]
     for algo, values in aggregates["metrics"].items():
         cells = [f"{v[0]:.2f} [{v[1]:.2f}, {v[2]:.2f}]" for v in values.values()]
-        lines.append(f"| {comparison._label(algo)} | " + " | ".join(cells) + " |")
+        lines.append(f"| {label(algo)} | " + " | ".join(cells) + " |")
     return lines
 
 
@@ -448,7 +379,7 @@ def suite_report(output: Path, reps: int = 2000, seed: int = 0) -> dict[str, Any
     all_runs: dict[str, dict[str, list[dict[str, Any]]]] = {}
     for env in suite_tasks.SUITE:
         if any((output / env).glob("runs/seed_*/**/run.json")):
-            runs = {a: r for a in comparison.ALGOS if (r := _runs(output / env, env, a))}
+            runs = {a: r for a in ALGOS if (r := load_runs(output / env, env, a))}
             if runs:  # not when every run's files cannot be read (each named in a warning)
                 all_runs[env] = runs
     envs = list(all_runs)
@@ -464,7 +395,7 @@ def suite_report(output: Path, reps: int = 2000, seed: int = 0) -> dict[str, Any
         sb3, seconds = _wall_clock_runs(output, env)
         if sb3:
             wall_runs[env] = (sb3, seconds)
-            table, figures = _wall_clock_table({a: r for a, r in runs.items() if a in comparison.ALGORITHMS}, sb3, seconds)
+            table, figures = _wall_clock_table({a: r for a, r in runs.items() if a in ALGORITHMS}, sb3, seconds)
             summary.setdefault("wall_clock", {})[env] = figures
             lines += [
                 f"At equal wall-clock time: SB3's algorithms with the Zoo's hyper-parameters ran {seconds:,.0f} s a run "
@@ -481,11 +412,11 @@ def suite_report(output: Path, reps: int = 2000, seed: int = 0) -> dict[str, Any
             for env in envs
             if algo in summary["tasks"][env]
         }
-        for algo in comparison.ALGOS
+        for algo in ALGOS
     }
     finals = {a: f for a, f in finals.items() if f}
     # the tasks every algorithm of ours with the recipe has finished; other rows join where they have them all
-    ours = [a for a in finals if a in comparison.ALGORITHMS] or list(finals)
+    ours = [a for a in finals if a in ALGORITHMS] or list(finals)
     complete = [env for env in envs if all(env in finals[a] for a in ours)]
     aggregates, scores, _ = _aggregates(finals, complete, reps, seed) if complete else ({}, None, [])
     summary["aggregates"] = aggregates
@@ -505,13 +436,13 @@ def suite_report(output: Path, reps: int = 2000, seed: int = 0) -> dict[str, Any
     (output / "seeds.md").write_text("\n".join(seeds_table(summary)) + "\n")
     # each of our algorithms' rows, for its docs page
     (output / "algorithms").mkdir(exist_ok=True)
-    for algo in comparison.ALGORITHMS:
+    for algo in ALGORITHMS:
         page = output / "algorithms" / f"{algo}.md"
         if any(algo in summary["tasks"][env] for env in envs):
             page.write_text("\n".join(_algorithm_table(algo, summary)) + "\n")
         else:
             page.unlink(missing_ok=True)
-    (output / "summary.json").write_text(json.dumps(summary, indent=1, default=comparison._json_default) + "\n")
+    (output / "summary.json").write_text(json.dumps(summary, indent=1, default=json_default) + "\n")
     _plot_curves(output / "curves.png", all_runs)
     _plot_wall_clock(output / "wall_clock.png", all_runs, wall_runs)
     if scores is not None:
@@ -529,7 +460,7 @@ def _pyplot():
 
 
 def _style(algo: str) -> str:
-    return "-" if algo in comparison.ALGORITHMS else ":" if algo in comparison.PAPER_VARIANTS else "--"
+    return "-" if algo in ALGORITHMS else ":" if algo in PAPER_VARIANTS else "--"
 
 
 def _plot_curves(path: Path, all_runs: dict[str, dict[str, list[dict[str, Any]]]]) -> None:
@@ -543,7 +474,7 @@ def _plot_curves(path: Path, all_runs: dict[str, dict[str, list[dict[str, Any]]]
             length = min(len(r["eval_steps"]) for r in algo_runs)
             steps = algo_runs[0]["eval_steps"][:length]
             mean, half = t_interval(np.array([r["eval_returns"][:length] for r in algo_runs]))
-            (line,) = axis.plot(steps, mean, _style(algo), label=f"{comparison._label(algo)} ({len(algo_runs)})")
+            (line,) = axis.plot(steps, mean, _style(algo), label=f"{label(algo)} ({len(algo_runs)})")
             axis.fill_between(steps, mean - half, mean + half, color=line.get_color(), alpha=0.15)
         axis.set_title(env)
         axis.set_xlabel("environment steps")
@@ -569,13 +500,13 @@ def _plot_wall_clock(
     figure, axes = plt.subplots(1, len(envs), figsize=(5.5 * len(envs), 4), squeeze=False)
     for axis, env in zip(axes.flat, envs, strict=True):
         sb3, seconds = wall_runs.get(env, ({}, math.inf))
-        runs = {a: r for a, r in all_runs[env].items() if a in comparison.ALGORITHMS or not sb3}
+        runs = {a: r for a, r in all_runs[env].items() if a in ALGORITHMS or not sb3}
         for index, (algo, algo_runs) in enumerate({**runs, **sb3}.items()):
             for k, run in enumerate(algo_runs):
                 shown = run["eval_wall_s"] <= seconds * 1.05
-                label = f"{comparison._label(algo)} ({len(algo_runs)})" if k == 0 else None
+                legend = f"{label(algo)} ({len(algo_runs)})" if k == 0 else None
                 axis.plot(run["eval_wall_s"][shown], run["eval_returns"][shown], _style(algo), color=f"C{index}",
-                          label=label, alpha=0.8)  # fmt: skip
+                          label=legend, alpha=0.8)  # fmt: skip
         if sb3:
             axis.axvline(seconds, color="grey", linewidth=0.8)
         axis.set_title(env)
@@ -593,7 +524,7 @@ def _plot_aggregates(path: Path, scores: dict[str, np.ndarray], metrics_table: d
     from rliable import plot_utils
 
     plt = _pyplot()
-    labels = [comparison._label(a) for a in scores]
+    labels = [label(a) for a in scores]
     figure, (left, right) = plt.subplots(1, 2, figsize=(12, 4.5), gridspec_kw={"width_ratios": [1, 1.6]})
     for k, algo in enumerate(scores):
         point, low, high = metrics_table[algo]["iqm"]
