@@ -164,7 +164,7 @@ def test_obgd_traces_accumulate_and_reset():
     assert th.equal(opt.state[w]["trace"], th.zeros(2))
 
 
-@pytest.mark.parametrize("kwargs", [dict(lr=0.0), dict(lr=float("inf")), dict(lr=True), dict(kappa=-1.0), dict(kappa="2")])
+@pytest.mark.parametrize("kwargs", [dict(lr=-0.1), dict(lr=float("inf")), dict(lr=True), dict(kappa=-1.0), dict(kappa="2")])
 def test_obgd_refuses_bad_values(kwargs):
     name = next(iter(kwargs))
     with pytest.raises(ValueError, match=name):

@@ -268,3 +268,21 @@ def test_dict_observations_are_refused_with_how_to_flatten_them(algo, policy):
 def test_a_flattened_dict_observation_learns(algo):
     model = algo("MlpPolicy", gym.wrappers.FlattenObservation(dict_observation_env()), seed=0, policy_kwargs=SMALL_NET)
     model.learn(30)
+
+
+@pytest.mark.parametrize("algo, recipe", SETTINGS, ids=SETTING_IDS)
+def test_a_model_loaded_only_to_act_takes_sb3s_rate_of_zero(algo, recipe, tmp_path):
+    # the Zoo's enjoy loads with custom_objects={"learning_rate": 0.0, "lr_schedule": ...}: the model acts, nothing learns
+    model = make(algo, recipe, MoveToTarget(), policy_kwargs=SMALL_NET)
+    model.learn(50)
+    model.save(tmp_path / "model.zip")
+    custom_objects = {"learning_rate": 0.0, "lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0}
+    loaded = algo.load(tmp_path / "model.zip", custom_objects=custom_objects)
+    obs = np.linspace(-1, 1, 5, dtype=np.float32)[:, None]
+    np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0])
+    assert loaded.policy.actor_optimizer.param_groups[0]["lr"] == loaded.policy.critic_optimizer.param_groups[0]["lr"] == 0.0
+    # with a rate of 0 a learn() moves no weight
+    before = [p.detach().clone() for p in loaded.policy.parameters()]
+    loaded.set_env(MoveToTarget())
+    loaded.learn(30)
+    assert all(th.equal(a, b) for a, b in zip(before, loaded.policy.parameters(), strict=True))

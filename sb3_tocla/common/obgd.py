@@ -28,9 +28,14 @@ def check_trace_decay(trace_decay: float) -> float:
     return float(trace_decay)
 
 
-def _check_positive(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not 0.0 < value < math.inf:
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+def _check_positive(name: str, value: Any, zero: bool = False) -> float:
+    # zero: 0 is allowed too (a step size of 0 takes no step, as torch's optimisers allow)
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, numbers.Real)
+        or not (0.0 <= value < math.inf if zero else 0.0 < value < math.inf)
+    ):
+        raise ValueError(f"{name} must be a finite number {'>=' if zero else '>'} 0, got {value!r}")
     return float(value)
 
 
@@ -65,20 +70,21 @@ class ObGD(th.optim.Optimizer):
     without an error is refused. The traces are optimiser state: saved and loaded with it.
 
     :param params: the parameters (one network)
-    :param lr: the step size alpha
+    :param lr: the step size alpha, >= 0 (0: no step, as SB3's models loaded only to act have:
+        ``load(custom_objects={"learning_rate": 0.0})``)
     :param kappa: the safety factor kappa, > 0 (the reference values: 2 for a critic, 3 for an actor)
 
     A parameter group's own ``lr`` or ``kappa`` is checked like these.
     """
 
     def __init__(self, params: Iterable[th.Tensor] | Iterable[dict[str, Any]], lr: float = 1.0, kappa: float = 2.0) -> None:
-        super().__init__(params, dict(lr=_check_positive("lr", lr), kappa=_check_positive("kappa", kappa)))
+        super().__init__(params, dict(lr=_check_positive("lr", lr, zero=True), kappa=_check_positive("kappa", kappa)))
 
     def add_param_group(self, param_group: dict[str, Any]) -> None:
         # torch's constructor adds every group through here too, after setting the defaults
         for name in ("lr", "kappa"):
             if name in param_group:
-                param_group[name] = _check_positive(f"a parameter group's {name}", param_group[name])
+                param_group[name] = _check_positive(f"a parameter group's {name}", param_group[name], zero=name == "lr")
         super().add_param_group(param_group)
 
     def step(self, closure: Any = None) -> None:  # type: ignore[override]
