@@ -502,7 +502,7 @@ class OnlineActorCritic(TrainLogging, BaseAlgorithm):
 
     def _excluded_save_params(self) -> list[str]:
         # the learner holds (views of) the policy's tensors: made again by learn()
-        return [*super()._excluded_save_params(), "_learner", "_settings", "_fused"]
+        return [*super()._excluded_save_params(), "_learner", "_settings", "_fused", "_acted_passes"]
 
     def _set_learning_rates(self) -> None:
         assert self._learner is not None
@@ -536,12 +536,11 @@ class OnlineActorCritic(TrainLogging, BaseAlgorithm):
         )
         callback.on_training_start(locals(), globals())
         assert self.env is not None
-        step = self._online_step if self._fused is None else self._fused_online_step
         try:
             with flush_denormals():
                 while self.num_timesteps < total_timesteps:
                     callback.on_rollout_start()
-                    if not step(callback, log_interval):
+                    if not self._online_step(callback, log_interval):
                         break
                     callback.on_rollout_end()
         finally:
@@ -573,44 +572,22 @@ class OnlineActorCritic(TrainLogging, BaseAlgorithm):
         super().save(path, exclude, include)
 
     def _online_step(self, callback: BaseCallback, log_interval: int | None) -> bool:
-        """One environment step of every env, and the updates it makes ready. False: stop training."""
+        """
+        One environment step of every env, and the updates it makes ready. False: stop training.
+
+        The step's two halves are the engine's (the Python step, or the compiled one of
+        :mod:`sb3_tocla.common.fused_step` where it applies): :meth:`_act` before the env's step,
+        :meth:`_learn_from` after it; the rest is the same for both.
+        """
         assert self.env is not None and self.exploration_stds is not None and self._learner is not None
-        assert self._return_estimators is not None and self._pending is not None
-        learner = self._learner
         n_envs = self.n_envs
-        pending = self._pending
         self._update_current_progress_remaining(self.num_timesteps, self._total_timesteps)
         if self._scheduled_learning_rates:
             self._set_learning_rates()
 
-        # The first update of an env in this step, if any, is on its oldest waiting state (S_t when
-        # none waits). mu and V of those states come from the same forward passes as mu(S_t) and
-        # V(S_{t+1}), with the same weights, and a learner may reuse them: actor_rows and
-        # critic_rows say where each env's oldest state is in those passes.
-        # (A learner that does not reuse them is asked for mu(S_t) and V(S_{t+1}) only.)
         obs = self._last_obs
         assert isinstance(obs, np.ndarray)
-        reuse = learner.reuses_passes
-        heads = [pending[i][0][0] if pending[i] else obs[i : i + 1] for i in range(n_envs)] if reuse else []
-        waiting = [i for i in range(n_envs) if pending[i]] if reuse else []
-        actor_rows = self._env_rows
-        if waiting:
-            actor_rows = actor_rows.copy()
-            actor_rows[waiting] = np.arange(n_envs, n_envs + len(waiting))
-        critic_rows = self._critic_rows
-
-        # A_t = clip(mu(S_t) + N(0, sigma^2), low, high)
-        means, finite = learner.means(np.concatenate([obs, *(heads[i] for i in waiting)]) if waiting else obs)
-        actions = means[:n_envs]
-        self._check_finite(finite, "actor", "its output is", actions, step=self.num_timesteps + n_envs, hint=False)
-        noise = self._noise_rng.standard_normal(actions.shape, dtype=np.float32)
-        noise *= self._stds_column if learner.stds is None else learner.stds[:n_envs]
-        actions += noise
-        # the policy-gradient score needs the sampled action: log N(clip(A); mu, sigma^2) has a
-        # score whose mean is not zero near the bounds
-        learned_actions = actions.copy() if self._actor_learns_from == "sampled" else actions
-        np.minimum(np.maximum(actions, self._action_low, out=actions), self._action_high, out=actions)
-
+        actions, learned_actions, acted_std = self._act(obs) if self._fused is None else self._fused_act(obs)
         new_obs, rewards, dones, infos = self.env.step(actions.reshape((n_envs, *self.action_space.shape)))
         self.num_timesteps += n_envs
         reward_list = rewards.tolist()
@@ -618,10 +595,6 @@ class OnlineActorCritic(TrainLogging, BaseAlgorithm):
         if not (math.isfinite(sum(reward_list)) and math.isfinite(new_obs.sum())):
             self._refuse_env_output(new_obs, rewards)
         self._update_info_buffer(infos, dones)
-        if self._running_statistics:
-            self.policy.update_observation_statistics(new_obs)
-        if self._reward_scaler is not None and self.scale_rewards:
-            reward_list = self._reward_scaler.scale(rewards, dones).tolist()
 
         # Bootstrap value of S_{t+1}: 0 if terminated, V(S_{t+1}) otherwise, also at a time-limit
         # truncation, where the VecEnv has already reset and S_{t+1} is the terminal observation
@@ -638,6 +611,88 @@ class OnlineActorCritic(TrainLogging, BaseAlgorithm):
                     next_obs[i] = infos[i]["terminal_observation"]
                     if not np.isfinite(next_obs[i]).all():
                         self._refuse_env_output(next_obs, rewards, "terminal observation")
+        truncated = [done_list[i] and not terminated[i] for i in range(n_envs)]
+        if self._fused is None:
+            self._learn_from(obs, learned_actions, rewards, new_obs, next_obs, terminated, truncated)
+        else:
+            self._fused_learn_from(obs, learned_actions, reward_list[0], new_obs, next_obs, terminated[0], truncated[0])
+
+        self._end_step(done_list, log_interval, acted_std)
+        return self._finish_step(new_obs, dones, callback, locals())
+
+    def _act(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, float | None]:
+        """
+        The Python step's action: A_t = clip(mu(S_t) + N(0, sigma^2), low, high) for every env.
+
+        :param obs: the raw observations S_t, shape (n_envs, obs_dim)
+        :return: the clipped actions (float32, (n_envs, act_dim)), the actions the actor rule learns
+            from (see ``_actor_learns_from``), and None (the learned sigma's mean is read at the step's end)
+        """
+        learner = self._learner
+        assert learner is not None and self._pending is not None
+        n_envs = self.n_envs
+        pending = self._pending
+        # The first update of an env in this step, if any, is on its oldest waiting state (S_t when
+        # none waits). mu and V of those states come from the same forward passes as mu(S_t) and
+        # V(S_{t+1}), with the same weights, and a learner may reuse them: actor_rows and
+        # critic_rows say where each env's oldest state is in those passes.
+        # (A learner that does not reuse them is asked for mu(S_t) and V(S_{t+1}) only.)
+        reuse = learner.reuses_passes
+        heads = [pending[i][0][0] if pending[i] else obs[i : i + 1] for i in range(n_envs)] if reuse else []
+        waiting = [i for i in range(n_envs) if pending[i]] if reuse else []
+        actor_rows = self._env_rows
+        if waiting:
+            actor_rows = actor_rows.copy()
+            actor_rows[waiting] = np.arange(n_envs, n_envs + len(waiting))
+        self._acted_passes = (heads, actor_rows)
+
+        means, finite = learner.means(np.concatenate([obs, *(heads[i] for i in waiting)]) if waiting else obs)
+        actions = means[:n_envs]
+        self._check_finite(finite, "actor", "its output is", actions, step=self.num_timesteps + n_envs, hint=False)
+        noise = self._noise_rng.standard_normal(actions.shape, dtype=np.float32)
+        noise *= self._stds_column if learner.stds is None else learner.stds[:n_envs]
+        actions += noise
+        # the policy-gradient score needs the sampled action: log N(clip(A); mu, sigma^2) has a
+        # score whose mean is not zero near the bounds
+        learned_actions = actions.copy() if self._actor_learns_from == "sampled" else actions
+        np.minimum(np.maximum(actions, self._action_low, out=actions), self._action_high, out=actions)
+        return actions, learned_actions, None
+
+    def _learn_from(
+        self,
+        obs: np.ndarray,
+        learned_actions: np.ndarray,
+        rewards: np.ndarray,
+        new_obs: np.ndarray,
+        next_obs: np.ndarray,
+        terminated: list[bool],
+        truncated: list[bool],
+    ) -> None:
+        """
+        The Python step's learning from every env's transition: the running statistics, the reward
+        scaling, V(S'), the return estimators, and the update rounds of the states whose targets became ready.
+
+        :param obs: the raw S_t the actions were taken in, shape (n_envs, obs_dim)
+        :param learned_actions: the actions the actor rule learns from, shape (n_envs, act_dim)
+        :param rewards: the env's rewards, shape (n_envs,)
+        :param new_obs: the S' the env returned (the next episode's first where one ended): the statistics take it
+        :param next_obs: the S' to bootstrap from (the terminal observation where a time limit's end is bootstrapped)
+        :param terminated: whether V(S') counts as 0, per env
+        :param truncated: whether the episode was cut short (and S' is bootstrapped), per env
+        """
+        learner = self._learner
+        assert learner is not None and self._return_estimators is not None and self._pending is not None
+        n_envs = self.n_envs
+        pending = self._pending
+        heads, actor_rows = self._acted_passes
+        reuse = learner.reuses_passes
+        critic_rows = self._critic_rows
+        reward_list = rewards.tolist()
+        if self._running_statistics:
+            self.policy.update_observation_statistics(new_obs)
+        if self._reward_scaler is not None and self.scale_rewards:
+            dones = np.array([t or c for t, c in zip(terminated, truncated, strict=True)])
+            reward_list = self._reward_scaler.scale(rewards, dones).tolist()
         next_values, finite = learner.values(np.concatenate([next_obs, *heads]) if reuse else next_obs)
         self._check_finite(finite, "critic", "V(S') is", next_values[:n_envs], hint=False)
 
@@ -649,9 +704,7 @@ class OnlineActorCritic(TrainLogging, BaseAlgorithm):
         for i in range(n_envs):
             env_pending = pending[i]
             env_pending.append((obs[i : i + 1], learned_actions[i : i + 1]))
-            targets = self._return_estimators[i].step(
-                reward_list[i], next_value_list[i], terminated[i], done_list[i] and not terminated[i]
-            )
+            targets = self._return_estimators[i].step(reward_list[i], next_value_list[i], terminated[i], truncated[i])
             ready.append([(*env_pending.popleft(), target) for _, target in targets])
 
         # Updates: one critic step (and the actor's steps) per round, each round taking at most one
@@ -678,87 +731,83 @@ class OnlineActorCritic(TrainLogging, BaseAlgorithm):
                 else (critic_rows[envs], actor_rows[envs]),
             )
 
-        per_step = self.exploration_decay_per == "step"
-        if any_done:
-            for i in range(n_envs):
-                if done_list[i]:
-                    self._on_episode_end(i)
-                    learner.episode_ended()
-                    if not per_step:
-                        self.exploration_stds[i] = max(
-                            self.exploration_std_min, self.exploration_stds[i] * self.exploration_decay
-                        )
-                    self._episode_num += 1
-                    if log_interval is not None and self._episode_num % log_interval == 0:
-                        self.dump_logs()
-        if per_step:
-            np.maximum(self.exploration_std_min, self.exploration_stds * self.exploration_decay, out=self.exploration_stds)
-        if any_done or per_step:
-            self._stds_column = self.exploration_stds.astype(np.float32)[:, None]
-            # a plain attribute: nn.Module's __setattr__ would look for a parameter of that name first
-            self.policy.__dict__["exploration_std"] = float(self.exploration_stds[0])
-        if learner.stds is not None:
-            acted_stds = learner.stds[:n_envs].ravel().tolist()  # numpy's mean costs more than a small update
-            self._count_learned_std(sum(acted_stds) / len(acted_stds))
-        return self._finish_step(new_obs, dones, callback, locals())
+    def _fused_act(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, float | None]:
+        """
+        :meth:`_act` for one env with the compiled step (:mod:`sb3_tocla.common.fused_step`), in one compiled call.
 
-    def _fused_online_step(self, callback: BaseCallback, log_interval: int | None) -> bool:
+        :param obs: the raw observation S_t, shape (1, obs_dim)
+        :return: the clipped action, the action the actor rule learns from, and the mean of the
+            learned sigma acted with (None where sigma is scheduled)
         """
-        :meth:`_online_step` for one env with the compiled step (:mod:`sb3_tocla.common.fused_step`):
-        the same operations, the acting and the learning each in one compiled call.
-        """
-        assert self.env is not None and self.exploration_stds is not None and self._learner is not None
         fused = self._fused
-        self._update_current_progress_remaining(self.num_timesteps, self._total_timesteps)
-        if self._scheduled_learning_rates:
-            self._set_learning_rates()
-
-        obs = self._last_obs
-        assert isinstance(obs, np.ndarray)
+        assert fused is not None and self.exploration_stds is not None
         noise = self._noise_rng.standard_normal(self._action_low.shape, dtype=np.float32)
-        sigma = float(self.exploration_stds[0])
-        actions, learned_actions, finite, acted_std = fused.act(obs, noise, sigma)
+        actions, learned_actions, finite, acted_std = fused.act(obs, noise, float(self.exploration_stds[0]))
         if not finite:
             self._check_finite(False, "actor", "its output is", fused.means, step=self.num_timesteps + 1, hint=False)
+        return actions, learned_actions, acted_std if fused.learns_std else None
 
-        new_obs, rewards, dones, infos = self.env.step(actions.reshape((1, *self.action_space.shape)))
-        self.num_timesteps += 1
-        reward = float(rewards[0])
-        if not (math.isfinite(reward) and math.isfinite(new_obs.sum())):
-            self._refuse_env_output(new_obs, rewards)
-        self._update_info_buffer(infos, dones)
-
-        # the bootstrap state, as in _online_step
-        done = bool(dones[0])
-        terminated, truncated, next_obs = done, False, new_obs
-        if done and self.bootstrap_time_limits and infos[0].get("TimeLimit.truncated", False):
-            terminated, truncated = False, True
-            next_obs = new_obs.copy()
-            next_obs[0] = infos[0]["terminal_observation"]
-            if not np.isfinite(next_obs[0]).all():
-                self._refuse_env_output(next_obs, rewards, "terminal observation")
-        status, value = fused.learn(obs, learned_actions, reward, new_obs, next_obs, terminated, truncated, sigma)
+    def _fused_learn_from(
+        self,
+        obs: np.ndarray,
+        learned_actions: np.ndarray,
+        reward: float,
+        new_obs: np.ndarray,
+        next_obs: np.ndarray,
+        terminated: bool,
+        truncated: bool,
+    ) -> None:
+        """:meth:`_learn_from` for one env with the compiled step, in one compiled call (the arguments are one env's)."""
+        assert self._fused is not None and self.exploration_stds is not None
+        sigma = float(self.exploration_stds[0])
+        status, value = self._fused.learn(obs, learned_actions, reward, new_obs, next_obs, terminated, truncated, sigma)
         if status:
             self._refuse_fused_result(status, value)
 
+    def _end_step(self, done_list: list[bool], log_interval: int | None, acted_std: float | None) -> None:
+        """
+        A step's episode ends (the algorithm's hook, the learner's traces, sigma's episode decay, the
+        logs), sigma's step decay and the learned sigma's statistics.
+
+        :param done_list: whether each env's episode ended
+        :param log_interval: dump the logs every ``log_interval`` finished episodes (None: never)
+        :param acted_std: the mean of the learned sigma acted with, from the compiled step (None: read
+            from the learner, or sigma is scheduled)
+        """
+        learner, fused, stds = self._learner, self._fused, self.exploration_stds
+        assert learner is not None and stds is not None
         per_step = self.exploration_decay_per == "step"
-        if done:
-            self._on_episode_end(0)
-            self._learner.episode_ended()
-            if not per_step:
-                self.exploration_stds[0] = max(self.exploration_std_min, self.exploration_stds[0] * self.exploration_decay)
-            self._episode_num += 1
-            if log_interval is not None and self._episode_num % log_interval == 0:
-                fused.write_back()
-                self.dump_logs()
-                fused.read_stats()
-        if per_step:  # np.maximum's arithmetic on the one sigma (act() takes sigma itself: no column)
-            self.exploration_stds[0] = max(self.exploration_std_min, self.exploration_stds[0] * self.exploration_decay)
-        if done or per_step:
-            self.policy.__dict__["exploration_std"] = float(self.exploration_stds[0])
-        if fused.learns_std:
-            self._count_learned_std(acted_std)
-        return self._finish_step(new_obs, dones, callback, locals())
+        any_done = True in done_list
+        if any_done:
+            for i, done in enumerate(done_list):
+                if done:
+                    self._on_episode_end(i)
+                    learner.episode_ended()
+                    if not per_step:
+                        stds[i] = max(self.exploration_std_min, stds[i] * self.exploration_decay)
+                    self._episode_num += 1
+                    if log_interval is not None and self._episode_num % log_interval == 0:
+                        if fused is not None:
+                            fused.write_back()
+                        self.dump_logs()
+                        if fused is not None:
+                            fused.read_stats()
+        if per_step:
+            if fused is None:
+                np.maximum(self.exploration_std_min, stds * self.exploration_decay, out=stds)
+            else:  # np.maximum's arithmetic on the one sigma (the compiled step takes sigma itself: no column)
+                stds[0] = max(self.exploration_std_min, stds[0] * self.exploration_decay)
+        if any_done or per_step:
+            if fused is None:
+                self._stds_column = stds.astype(np.float32)[:, None]
+            # a plain attribute: nn.Module's __setattr__ would look for a parameter of that name first
+            self.policy.__dict__["exploration_std"] = float(stds[0])
+        if fused is not None:
+            if acted_std is not None:
+                self._count_learned_std(acted_std)
+        elif learner.stds is not None:
+            acted_stds = learner.stds[: self.n_envs].ravel().tolist()  # numpy's mean costs more than a small update
+            self._count_learned_std(sum(acted_stds) / len(acted_stds))
 
     def _finish_step(self, new_obs: np.ndarray, dones: np.ndarray, callback: BaseCallback, step_locals: dict) -> bool:
         """The end of a step: the next observation, and the callbacks (which see the step's locals)."""
