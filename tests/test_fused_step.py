@@ -140,10 +140,16 @@ def test_compiled_step_on_float64_observations_and_terminations():
 
 def test_the_compiled_step_is_used_where_it_applies(monkeypatch):
     calls = []
-    step = online.OnlineActorCritic._fused_online_step
-    monkeypatch.setattr(online.OnlineActorCritic, "_fused_online_step", lambda self, *a: calls.append(1) or step(self, *a))
+
+    # the compiled step's two halves, each counted at every step that takes it
+    def counted(half):
+        original = getattr(online.OnlineActorCritic, half)
+        return lambda self, *args: calls.append(half) or original(self, *args)
+
+    for half in ("_fused_act", "_fused_learn_from"):
+        monkeypatch.setattr(online.OnlineActorCritic, half, counted(half))
     make(TOCLA).learn(20)
-    assert len(calls) == 20
+    assert calls == ["_fused_act", "_fused_learn_from"] * 20
     # and where it does not: two envs, the paper's learner, autograd, variance scaling
     model = TOCLA("MlpPolicy", make_vec_env("Pendulum-v1", n_envs=2, seed=0), recipe="streaming", seed=0)
     model.learn(20)
@@ -151,7 +157,7 @@ def test_the_compiled_step_is_used_where_it_applies(monkeypatch):
     TOCLA("MlpPolicy", "Pendulum-v1", seed=0).learn(20)
     make(TOCLA, policy_kwargs=dict(fast_updates=False)).learn(20)
     make(CACLA, variance_scaled=True).learn(20)
-    assert len(calls) == 20
+    assert len(calls) == 40
 
 
 def test_save_during_learn_writes_the_waiting_states():
