@@ -2,8 +2,9 @@
 
 Each measurement is a fresh Python process with ``NUMBA_CACHE_DIR`` set to a folder of its own,
 empty for the cold run; the warm run is a second process on the folder the cold one filled. The
-time is from before the import of the package to the end of ``learn()``, the cost a user waits for
-(the import of torch and SB3 included, which no change of ours shortens: it is printed apart).
+figure is the call a user makes, ``Algo("MlpPolicy", env).learn(1000)``, with the import of the
+package (``import sb3_tocla``); the import of torch, SB3 and gymnasium before it, which no change of
+ours shortens, is printed apart, and the JSON has every part.
 
     python benchmarks/first_learn.py                      # the five, paper settings and recipe
     python benchmarks/first_learn.py --only TOCLA --rounds 3
@@ -84,7 +85,7 @@ def main() -> None:
     parser.add_argument("--json", type=Path, help="write every measurement here")
     args = parser.parse_args()
     results = []
-    print(f"{'algorithm':<10} {'recipe':<10} {'env':<26} {'cold s':>8} {'warm s':>8} {'(imports s)':>12}", flush=True)
+    print(f"{'algorithm':<10} {'recipe':<10} {'env':<26} {'cold s':>8} {'warm s':>8} {'(torch, SB3 s)':>15}", flush=True)
     for name, recipe, env in CASES:
         if args.only and name != args.only:
             continue
@@ -97,14 +98,14 @@ def main() -> None:
             algorithm=name,
             recipe=recipe,
             env=env,
-            cold_s=statistics.median(m["total"] for m in cold),
-            warm_s=statistics.median(m["total"] for m in warm),
+            cold_s=statistics.median(m["package_and_model"] + m["learn"] for m in cold),
+            warm_s=statistics.median(m["package_and_model"] + m["learn"] for m in warm),
             imports_s=statistics.median(m["imports"] for m in cold + warm),
             cold=cold,
             warm=warm,
         )
         results.append(row)
-        times = f"{row['cold_s']:>8.1f} {row['warm_s']:>8.1f} {row['imports_s']:>12.1f}"
+        times = f"{row['cold_s']:>8.1f} {row['warm_s']:>8.1f} {row['imports_s']:>15.1f}"
         print(f"{name:<10} {recipe or 'paper':<10} {env:<26} {times}", flush=True)
     if args.json:
         args.json.write_text(json.dumps(results, indent=2) + "\n")
