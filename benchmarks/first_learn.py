@@ -9,6 +9,7 @@ ours shortens, is printed apart, and the JSON has every part.
     python benchmarks/first_learn.py                      # the five, paper settings and recipe
     python benchmarks/first_learn.py --only TOCLA --rounds 3
     python benchmarks/first_learn.py --json results.json
+    python benchmarks/first_learn.py --code /tmp/before --code .   # two checkouts, case by case in turn
 
 The paper settings learn on MountainCarContinuous-v0, the recipe on Pendulum-v1 (StreamAC has the
 recipe only). The machine should be otherwise idle: compilation is CPU-bound.
@@ -53,7 +54,7 @@ print(json.dumps(dict(imports=imported - start, package_and_model=built - import
 """
 
 
-def measure(name: str, recipe: str | None, env: str, steps: int, cache: Path) -> dict[str, float]:
+def measure(name: str, recipe: str | None, env: str, steps: int, cache: Path, code: Path | None = None) -> dict[str, float]:
     """
     One fresh process's first ``learn(steps)``.
 
@@ -62,9 +63,12 @@ def measure(name: str, recipe: str | None, env: str, steps: int, cache: Path) ->
     :param env: the gymnasium id
     :param steps: the steps of ``learn()``
     :param cache: numba's cache folder for this process
+    :param code: a checkout whose package to import (first on ``PYTHONPATH``), or None for the installed one
     :return: the seconds of the imports, the package import and the constructor, ``learn()``, and all
     """
     environment = {**os.environ, "NUMBA_CACHE_DIR": str(cache), "OMP_NUM_THREADS": "1"}
+    if code is not None:
+        environment["PYTHONPATH"] = os.pathsep.join([str(code), *filter(None, [os.environ.get("PYTHONPATH")])])
     done = subprocess.run(
         [sys.executable, "-c", CHILD, name, recipe or "", env, str(steps)],
         env=environment,
@@ -83,30 +87,45 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=1, help="cold and warm measurements per case (the median is shown)")
     parser.add_argument("--only", help="only the cases whose algorithm name is this")
     parser.add_argument("--json", type=Path, help="write every measurement here")
+    parser.add_argument(
+        "--code",
+        type=Path,
+        action="append",
+        help="a checkout to measure (repeat it: each case is measured on each, in turn, under the same load); "
+        "default: the installed package",
+    )
     args = parser.parse_args()
     results = []
-    print(f"{'algorithm':<10} {'recipe':<10} {'env':<26} {'cold s':>8} {'warm s':>8} {'(torch, SB3 s)':>15}", flush=True)
+    codes = args.code or [None]
+    print(
+        f"{'code':<14} {'algorithm':<10} {'recipe':<10} {'env':<26} {'cold s':>8} {'warm s':>8} {'(torch, SB3 s)':>15}",
+        flush=True,
+    )
     for name, recipe, env in CASES:
         if args.only and name != args.only:
             continue
-        cold, warm = [], []
+        runs: dict[Path | None, tuple[list, list]] = {code: ([], []) for code in codes}
         for _ in range(args.rounds):
-            with tempfile.TemporaryDirectory(prefix="numba-cache-") as cache:
-                cold.append(measure(name, recipe, env, args.steps, Path(cache)))
-                warm.append(measure(name, recipe, env, args.steps, Path(cache)))
-        row = dict(
-            algorithm=name,
-            recipe=recipe,
-            env=env,
-            cold_s=statistics.median(m["package_and_model"] + m["learn"] for m in cold),
-            warm_s=statistics.median(m["package_and_model"] + m["learn"] for m in warm),
-            imports_s=statistics.median(m["imports"] for m in cold + warm),
-            cold=cold,
-            warm=warm,
-        )
-        results.append(row)
-        times = f"{row['cold_s']:>8.1f} {row['warm_s']:>8.1f} {row['imports_s']:>15.1f}"
-        print(f"{name:<10} {recipe or 'paper':<10} {env:<26} {times}", flush=True)
+            for code in codes:  # in turn, so that a change of load falls on each alike
+                with tempfile.TemporaryDirectory(prefix="numba-cache-") as cache:
+                    runs[code][0].append(measure(name, recipe, env, args.steps, Path(cache), code))
+                    runs[code][1].append(measure(name, recipe, env, args.steps, Path(cache), code))
+        for code, (cold, warm) in runs.items():
+            row = dict(
+                code=None if code is None else str(code),
+                algorithm=name,
+                recipe=recipe,
+                env=env,
+                cold_s=statistics.median(m["package_and_model"] + m["learn"] for m in cold),
+                warm_s=statistics.median(m["package_and_model"] + m["learn"] for m in warm),
+                imports_s=statistics.median(m["imports"] for m in cold + warm),
+                cold=cold,
+                warm=warm,
+            )
+            results.append(row)
+            times = f"{row['cold_s']:>8.1f} {row['warm_s']:>8.1f} {row['imports_s']:>15.1f}"
+            label = "installed" if code is None else code.name
+            print(f"{label:<14} {name:<10} {recipe or 'paper':<10} {env:<26} {times}", flush=True)
     if args.json:
         args.json.write_text(json.dumps(results, indent=2) + "\n")
 
