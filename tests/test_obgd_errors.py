@@ -89,7 +89,9 @@ def test_check_trace_decay_names_the_parameter(trace_decay):
 
 @pytest.mark.parametrize("name, value", [("lr", -1.0), ("lr", math.nan), ("kappa", 0.0), ("kappa", math.inf), ("lr", "1")])
 def test_a_parameter_groups_own_settings_are_checked(name, value):
-    with pytest.raises(ValueError, match=f"parameter group's {name} must be a finite number > 0"):
+    # lr may be 0 (no step, as torch's optimisers allow), kappa may not
+    bound = ">=" if name == "lr" else ">"
+    with pytest.raises(ValueError, match=f"parameter group's {name} must be a finite number {bound} 0"):
         ObGD([{"params": [nn.Parameter(th.zeros(1))], name: value}])
     optimiser = ObGD([nn.Parameter(th.zeros(1))])
     with pytest.raises(ValueError, match=f"parameter group's {name}"):
@@ -111,3 +113,14 @@ def test_the_learners_refuse_a_trace_decay_outside_0_1(trace_decay):
         make_learner(model.policy, trace_decay)
     with pytest.raises(ValueError, match="trace_decay must be a number in"):
         ObGDLearner(model.policy, trace_decay)
+
+
+def test_a_step_size_of_zero_takes_no_step():
+    # SB3 loads a model only to act with a learning rate of 0 (the Zoo's enjoy)
+    net, optimiser = traced_optimiser()
+    optimiser.param_groups[0]["lr"] = 0.0
+    before = [p.detach().clone() for p in net.parameters()]
+    net(th.ones(1, 3)).sum().backward()
+    optimiser.step_toward(0.5, trace_decay=0.5)
+    assert all(th.equal(a, b) for a, b in zip(before, net.parameters(), strict=True))
+    assert ObGD(nn.Linear(2, 1).parameters(), lr=0.0).param_groups[0]["lr"] == 0.0
