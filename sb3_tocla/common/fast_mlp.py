@@ -115,7 +115,10 @@ def _gather(source, rows, target):  # pragma: no cover - compiled
         src = source[layer]
         dst = target[layer]
         for r in range(rows.shape[0]):
-            dst[r, :] = src[rows[r], :]
+            row = rows[r]
+            # element by element: a slice assignment compiles numba's shape-mismatch error (string formatting), seconds
+            for j in range(src.shape[1]):
+                dst[r, j] = src[row, j]
 
 
 @numba.njit(**_JIT)

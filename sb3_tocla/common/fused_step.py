@@ -76,7 +76,9 @@ def _act(obs, noise, sigma, sampled, low, high, actor):  # pragma: no cover - co
         learned[0, k] = a
         actions[0, k] = min(max(a, low[k]), high[k])
     if not sampled:
-        learned[0, :] = actions[0, :]
+        # element by element: a slice assignment compiles numba's shape-mismatch error (string formatting), seconds
+        for k in range(n_act):
+            learned[0, k] = actions[0, k]
     return actions, learned, finite, std_sum / n_act, means
 
 
@@ -105,8 +107,10 @@ def _learn(
     # the waiting (S, A): a ring buffer, queue = (index of the oldest, count)
     capacity = pending_obs.shape[0]
     slot = (queue[0] + queue[1]) % capacity
-    pending_obs[slot, :] = obs[0, :]
-    pending_actions[slot, :] = action[0, :]
+    for j in range(pending_obs.shape[1]):  # element by element, as in _act
+        pending_obs[slot, j] = obs[0, j]
+    for k in range(pending_actions.shape[1]):
+        pending_actions[slot, k] = action[0, k]
     queue[1] += 1
     if horizon == 0:
         targets[0] = one_step_target(reward64, values[0], terminated, gamma)
