@@ -211,7 +211,7 @@ class CompiledObGDLearner(ObGDLearner):
     The forward passes of :meth:`means` and :meth:`values` are not reused by the steps (``rows`` is
     ignored, as ObGDLearner ignores it): with running normalisation the statistics change in between.
     Each kernel's arrays and settings are bundled once (per batch size) and kept: make a new learner
-    after replacing the policy's parameters (as :func:`~sb3_tocla.common.learners.make_learner` says);
+    after replacing the policy's parameters (as :func:`~sb3_tocla.common.learner_choice.make_learner` says);
     the optimisers' state (``load_state_dict``) and the running statistics' tensors are followed.
 
     :param policy: the policy; :func:`compiled_obgd_unsupported_reason` must be None
