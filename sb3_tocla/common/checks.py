@@ -64,16 +64,18 @@ def _is_integer(value: object) -> bool:
     return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
 
 
-def check_learning_rate(name: str, value: float | Schedule) -> None:
+def check_learning_rate(name: str, value: float | Schedule, zero: bool = False) -> None:
     """
     Refuse a learning rate (or a schedule's value at the start) that is not a positive finite number.
 
     :param name: the parameter's name, for the message
     :param value: a float or a schedule of the remaining progress
+    :param zero: 0 is allowed too (SB3's rate of a model loaded only to act)
     """
     start = value(1.0) if callable(value) else value
-    if not _is_number(start) or not math.isfinite(start) or start <= 0:
-        raise ValueError(f"{name} must be a positive float or a schedule returning one, got {value!r}")
+    if not _is_number(start) or not math.isfinite(start) or start < 0 or (start == 0 and not zero):
+        allowed = "a float >= 0" if zero else "a positive float"
+        raise ValueError(f"{name} must be {allowed} or a schedule returning one, got {value!r}")
 
 
 def check_positive(name: str, value: float) -> None:

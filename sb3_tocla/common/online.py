@@ -65,22 +65,15 @@ def _both_learning_rates(name: str, overrides: dict[str, Any] | None) -> dict[st
     :return: a new dict
     """
     overrides = dict(overrides or {})
+    # 0 too: SB3's rate of a model loaded only to act (the Zoo's enjoy)
     if "learning_rate" in overrides:
-        _check_loaded_rate(f"{name}['learning_rate']", overrides["learning_rate"])
+        check_learning_rate(f"{name}['learning_rate']", overrides["learning_rate"], zero=True)
         for own in ("actor_learning_rate", "critic_learning_rate"):
             overrides.setdefault(own, overrides["learning_rate"])
     for own in ("actor_learning_rate", "critic_learning_rate"):
         if own in overrides:
-            _check_loaded_rate(f"{name}[{own!r}]", overrides[own])
+            check_learning_rate(f"{name}[{own!r}]", overrides[own], zero=True)
     return overrides
-
-
-def _check_loaded_rate(name: str, value: float | Schedule) -> None:
-    # a rate given at load: as the constructor's, or 0, SB3's rate of a model loaded only to act (the Zoo's enjoy)
-    start = value(1.0) if callable(value) else value
-    is_number = isinstance(start, (int, float, np.integer, np.floating)) and not isinstance(start, (bool, np.bool_))
-    if not (is_number and start == 0):
-        check_learning_rate(name, value)
 
 
 @contextlib.contextmanager
