@@ -12,7 +12,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.logger import configure
 
 from sb3_tocla import AC, CACLA, FAC, TOCLA, StreamAC
-from sb3_tocla.common import online
+from sb3_tocla.common import fused_step, online
 from sb3_tocla.common.fused_step import fused_unsupported_reason
 
 ALGOS = [AC, CACLA, FAC, TOCLA, StreamAC]
@@ -44,7 +44,7 @@ def state(model) -> dict:
         for i, entry in getattr(model.policy, name).state_dict()["state"].items():
             for key, value in entry.items():
                 out[f"{name}/{i}/{key}"] = value.numpy().copy() if isinstance(value, th.Tensor) else value
-    out["stats"] = dict(model._stats)
+    out["stats"] = dict(model._train_stats.sums)
     out["counts"] = (model._n_updates, model._n_actor_updates, model.num_timesteps, model._episode_num)
     out["sigma"] = model.exploration_stds.tolist()
     out["pending"] = [(o.tolist(), a.tolist()) for o, a in model._pending[0]]
@@ -143,17 +143,17 @@ def test_the_compiled_step_is_used_where_it_applies(monkeypatch):
 
     # the compiled step's two halves, each counted at every step that takes it
     def counted(half):
-        original = getattr(online.OnlineActorCritic, half)
+        original = getattr(fused_step.FusedStep, half)
         return lambda self, *args: calls.append(half) or original(self, *args)
 
-    for half in ("_fused_act", "_fused_learn_from"):
-        monkeypatch.setattr(online.OnlineActorCritic, half, counted(half))
+    for half in ("act", "learn"):
+        monkeypatch.setattr(fused_step.FusedStep, half, counted(half))
     make(TOCLA).learn(20)
-    assert calls == ["_fused_act", "_fused_learn_from"] * 20
+    assert calls == ["act", "learn"] * 20
     # and where it does not: two envs, the paper's learner, autograd, variance scaling
     model = TOCLA("MlpPolicy", make_vec_env("Pendulum-v1", n_envs=2, seed=0), recipe="streaming", seed=0)
     model.learn(20)
-    assert fused_unsupported_reason(model) == "more than one env"
+    assert fused_unsupported_reason(model._step_state) == "more than one env"
     TOCLA("MlpPolicy", "Pendulum-v1", seed=0).learn(20)
     make(TOCLA, policy_kwargs=dict(fast_updates=False)).learn(20)
     make(CACLA, variance_scaled=True).learn(20)

@@ -8,9 +8,6 @@ PACKAGES = ("sb3_tocla", "gega")
 
 #: the circles still to be broken (each as its sorted modules): the compiled step reads the model it
 #: steps (issue 27: an explicit state object). A new circle fails the test; a broken one must go from here.
-KNOWN_CIRCLES = {("sb3_tocla.common.fused_step", "sb3_tocla.common.online")}
-
-
 def module_name(path: Path) -> str:
     parts = list(path.relative_to(ROOT).with_suffix("").parts)
     if parts[-1] == "__init__":
@@ -89,5 +86,5 @@ def test_the_graph_sees_lazy_and_relative_imports():
     assert "gega.core" in graph["gega"]
 
 
-def test_no_new_import_circle():
-    assert circles(import_graph()) <= KNOWN_CIRCLES
+def test_imports_point_one_way():
+    assert circles(import_graph()) == set()

@@ -11,6 +11,7 @@ import warnings
 from typing import Any
 
 from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_tocla.common.checks import (
     FLATTEN_ADVICE,
@@ -24,7 +25,7 @@ from sb3_tocla.common.obgd import ObGD
 from sb3_tocla.common.policies import OBSERVATION_NORMALIZATIONS, OnlineActorCriticPolicy
 from sb3_tocla.common.recipes import recipe_policy_kwargs
 
-__all__ = ["RECIPE_ARGUMENTS", "check_policy", "loop_arguments"]
+__all__ = ["RECIPE_ARGUMENTS", "check_no_double_normalization", "check_policy", "loop_arguments"]
 
 #: the loop's arguments that take the recipe's value where they are left at None
 RECIPE_ARGUMENTS = (
@@ -119,3 +120,27 @@ def loop_arguments(settings: dict[str, Any], recipe: str | None, learns_std: boo
             stacklevel=4,
         )
     return values
+
+
+def check_no_double_normalization(
+    vec_normalize: VecNormalize | None, observation_normalization: str, scale_rewards: bool
+) -> None:
+    """
+    Refuse a ``VecNormalize`` under a model that normalises by itself, which would normalise twice.
+
+    :param vec_normalize: the model's ``VecNormalize`` wrapper, or None
+    :param observation_normalization: the policy's normalisation of the observations
+    :param scale_rewards: whether the model scales the rewards
+    """
+    if vec_normalize is None:
+        return
+    if observation_normalization == "running" and vec_normalize.norm_obs:
+        raise ValueError(
+            "normalize_observations='running' normalises observations itself, and the env is a VecNormalize that "
+            "normalises them too: use one (VecNormalize(norm_obs=False) or normalize_observations=False)"
+        )
+    if scale_rewards and vec_normalize.norm_reward:
+        raise ValueError(
+            "scale_rewards=True scales rewards itself, and the env is a VecNormalize that scales them too: use one "
+            "(VecNormalize(norm_reward=False) or scale_rewards=False)"
+        )

@@ -25,7 +25,6 @@ saved.
 from __future__ import annotations
 
 from collections import deque
-from typing import TYPE_CHECKING
 
 import numba
 import numpy as np
@@ -44,9 +43,7 @@ from sb3_tocla.common.fast_recipe import (
 )
 from sb3_tocla.common.lambda_return import KBoundedLambdaReturn, OneStepReturn
 from sb3_tocla.common.normalization import _merge_one, _scale_one
-
-if TYPE_CHECKING:
-    from sb3_tocla.common.online import OnlineActorCritic
+from sb3_tocla.common.step_state import StepState, check_finite
 
 __all__ = ["FusedStep", "fused_unsupported_reason"]
 
@@ -56,8 +53,9 @@ _JIT = dict(cache=True, fastmath=False, error_model="numpy", nogil=True)
 RULES = {"cacla": 0, "score": 1}
 # what learn() reports
 OK, VALUE_NOT_FINITE, CRITIC_NOT_FINITE, ACTOR_NOT_FINITE, INVALID_NORMAL = 0, 1, 2, 3, 4
-# the slots of the statistics array: the loop's _stats entries, then its update counters
+# the slots of the statistics array: TrainStats' sums, then its update counters
 STATS = ("critic_loss", "td_error", "positive", "samples", "actor_loss", "actor_steps")
+CRITIC_LOSS, TD_ERROR, POSITIVE, SAMPLES, ACTOR_LOSS, ACTOR_STEPS = range(len(STATS))
 N_UPDATES, N_ACTOR_UPDATES = len(STATS), len(STATS) + 1
 
 
@@ -138,8 +136,8 @@ def _learn(
                 if not np.isfinite(loss):
                     return ACTOR_NOT_FINITE, loss
                 stats[N_ACTOR_UPDATES] += 1.0
-                stats[4] += loss
-                stats[5] += 1.0
+                stats[ACTOR_LOSS] += loss
+                stats[ACTOR_STEPS] += 1.0
         elif advantage != 0.0:
             advantages = np.full(1, advantage)
             loss, status = _bundle_score_step(s_obs, s_action, advantages, sigmas, entropy_coef, 1.0, trace_decay,
@@ -149,13 +147,13 @@ def _learn(
             if not np.isfinite(loss):
                 return ACTOR_NOT_FINITE, loss
             stats[N_ACTOR_UPDATES] += 1.0
-            stats[4] += loss
-            stats[5] += 1.0
+            stats[ACTOR_LOSS] += loss
+            stats[ACTOR_STEPS] += 1.0
         stats[N_UPDATES] += 1.0
-        stats[0] += critic_loss * 1
-        stats[1] += advantage
-        stats[2] += 1.0 if advantage > 0.0 else 0.0
-        stats[3] += 1.0
+        stats[CRITIC_LOSS] += critic_loss * 1
+        stats[TD_ERROR] += advantage
+        stats[POSITIVE] += 1.0 if advantage > 0.0 else 0.0
+        stats[SAMPLES] += 1.0
     return OK, 0.0
 
 
@@ -171,25 +169,25 @@ _FIELDS = (
 
 
 @structref.register
-class _StepStateType(types.StructRef):
+class _LearnArgsType(types.StructRef):
     def preprocess_fields(self, fields):
         return tuple((name, types.unliteral(t)) for name, t in fields)
 
 
-class _StepState(structref.StructRefProxy):
-    """The arrays and settings of one FusedStep (see ``_FIELDS``)."""
+class _LearnArgs(structref.StructRefProxy):
+    """The arrays and settings of one FusedStep that _learn reads (see ``_FIELDS``)."""
 
 
-structref.define_proxy(_StepState, _StepStateType, list(_FIELDS))
+structref.define_proxy(_LearnArgs, _LearnArgsType, list(_FIELDS))
 
 
 @numba.njit(cache=True)
-def _new_step_state(
+def _new_learn_args(
     running, obs_mean, obs_var, obs_count, scaling, returns, ret_mean, ret_var, ret_count, gamma,
     horizon, decay, value_weight, front_b, front_a, back, maps, sizes, indices, targets,
     pending_obs, pending_actions, queue, rule, sigmas, entropy_coef, trace_decay, critic, actor, stats, scaled,
 ):  # fmt: skip  # pragma: no cover - compiled
-    return _StepState(
+    return _LearnArgs(
         running, obs_mean, obs_var, obs_count, scaling, returns, ret_mean, ret_var, ret_count, gamma,
         horizon, decay, value_weight, front_b, front_a, back, maps, sizes, indices, targets,
         pending_obs, pending_actions, queue, rule, sigmas, entropy_coef, trace_decay, critic, actor, stats, scaled,
@@ -212,58 +210,58 @@ def _learn_step(
     )  # fmt: skip
 
 
-def fused_unsupported_reason(model: OnlineActorCritic) -> str | None:
+def fused_unsupported_reason(state: StepState) -> str | None:
     """
-    Why :class:`FusedStep` does not apply to ``model``'s next ``learn()``, or None when it does.
+    Why :class:`FusedStep` does not apply to a ``learn()`` of this state, or None when it does.
 
-    :param model: the model, with its learner made for this ``learn()``
+    :param state: the step's state, with the learner made for this ``learn()``
     :return: the reason, or None
     """
-    if model.n_envs != 1:
+    if state.n_envs != 1:
         return "more than one env"
-    if type(model._learner) is not CompiledObGDLearner:
+    if type(state.learner) is not CompiledObGDLearner:
         return "the learner is not CompiledObGDLearner"
-    if model._fused_actor_rule() is None:
+    if state.compiled_rule is None:
         return "the actor rule has no compiled step"
-    if not model._critic_learns_online:
+    if not state.critic_learns_online:
         return "the critic does not learn online"
-    estimator = model._return_estimators[0]
-    if type(estimator) not in (OneStepReturn, KBoundedLambdaReturn):
+    if type(state.estimators[0]) not in (OneStepReturn, KBoundedLambdaReturn):
         return "the return estimator has no compiled step"
-    if model._actor_learns_from not in ("executed", "sampled"):
+    if state.learns_from not in ("executed", "sampled"):
         return "unknown action to learn from"
     return None
 
 
 class FusedStep:
     """
-    A model's step work in compiled calls during one ``learn()`` (see the module's docstring).
+    The compiled engine of the online step, for one env (see the module's docstring): the same
+    interface as :class:`~sb3_tocla.common.python_step.PythonStep`.
 
-    :param model: the model; :func:`fused_unsupported_reason` must be None
+    :param state: the step's state; :func:`fused_unsupported_reason` must be None
     """
 
-    def __init__(self, model: OnlineActorCritic) -> None:
-        learner = model._learner
+    def __init__(self, state: StepState) -> None:
+        learner = state.learner
         assert isinstance(learner, CompiledObGDLearner)
-        self.model = model
+        self.state = state
         self.learner = learner
-        self._sampled = model._actor_learns_from == "sampled"
-        self._rule = RULES[model._fused_actor_rule()]
-        self._entropy_coef = float(getattr(model, "entropy_coef", 0.0))
+        self._sampled = state.learns_from == "sampled"
+        self._rule = RULES[state.compiled_rule]  # type: ignore[index]
+        self._entropy_coef = float(state.entropy_coef)
         self._trace_decay = float(learner.trace_decay)
-        self._low, self._high = model._action_low, model._action_high
-        self._running = model._running_statistics
+        self._low, self._high = state.action_low, state.action_high
+        self._running = state.running_statistics
         # the reward scaler's arrays
-        scaler = model._reward_scaler if model.scale_rewards else None
+        scaler = state.reward_scaler
         self._scaling = scaler is not None
         if scaler is not None:
             m = scaler.moments
             self._ret = (scaler.returns, m.mean.reshape(1), m.var.reshape(1), m.count.reshape(1))
         else:
             self._ret = (np.zeros(1), np.zeros(1), np.ones(1), np.ones(1))
-        self._gamma = float(model.gamma)
+        self._gamma = float(state.gamma)
         # the estimator and the waiting states, from the model's Python objects
-        estimator = model._return_estimators[0]
+        estimator = state.estimators[0]
         if isinstance(estimator, KBoundedLambdaReturn):
             self._horizon = estimator.horizon
             self._decay, self._value_weight = estimator._decay, estimator._value_weight
@@ -276,7 +274,7 @@ class FusedStep:
         obs_dim, act_dim = learner._obs_dim, learner._act_dim
         self._pending_obs = np.zeros((capacity, obs_dim))
         self._pending_actions = np.zeros((capacity, act_dim), np.float32)
-        waiting = model._pending[0]
+        waiting = state.pending[0]
         for i, (o, a) in enumerate(waiting):
             self._pending_obs[i], self._pending_actions[i] = o.reshape(-1), a.reshape(-1)
         self._queue = np.array([0, len(waiting)], np.int64)
@@ -284,9 +282,10 @@ class FusedStep:
         self._sigmas = np.ones(1)
         self._scaled = np.zeros(1, np.float32)
         self.stats = np.zeros(len(STATS) + 2)
-        self.read_stats()
+        self.resume()
         #: whether sigma is learned (the loop then logs the mean of the sigma acted with)
         self.learns_std = learner._has_head
+        self._acted_std = 0.0
         self._acted_raw: np.ndarray | None = None  # the raw observation act() took, and its checked array
         self._acted: np.ndarray | None = None
         self._bind()
@@ -311,7 +310,7 @@ class FusedStep:
             self._obs_stats = (np.zeros(0), np.zeros(0), np.zeros(1))
         self._bound = (policy.actor_optimizer.state, policy.critic_optimizer.state, policy._buffers.get("obs_mean"))
         state = self._state
-        self._step_state = _new_step_state(
+        self._learn_args = _new_learn_args(
             self._running, *self._obs_stats,
             self._scaling, *self._ret, self._gamma,
             self._horizon, self._decay, self._value_weight, state.front_b, state.front_a, state.back, state.maps,
@@ -331,46 +330,52 @@ class FusedStep:
         ):
             self._bind()
 
-    def act(self, obs: np.ndarray, noise: np.ndarray, sigma: float) -> tuple[np.ndarray, np.ndarray, bool, float]:
+    def sigmas_changed(self) -> None:
+        """Nothing to do: each call takes the scheduled sigma itself."""
+
+    def act(self, obs: np.ndarray, step: int) -> tuple[np.ndarray, np.ndarray]:
         """
-        The step's action.
+        The step's action, as :meth:`PythonStep.act <sb3_tocla.common.python_step.PythonStep.act>`, in one compiled call.
 
         :param obs: the raw observation S, shape (1, obs_dim)
-        :param noise: standard normal noise, float32, shape (1, act_dim)
-        :param sigma: the scheduled sigma (unused where sigma is learned)
-        :return: the clipped action, the action the actor rule learns from, whether mu (and sigma) are
-            finite, and the mean of the sigma acted with
+        :param step: the step's number, for an error's message
+        :return: the clipped action and the action the actor rule learns from
         """
         self._check_bindings()
+        noise = self.state.noise_rng.standard_normal(self._low.shape, dtype=np.float32)
+        sigma = np.float32(self.state.stds[0])
         self._acted_raw, self._acted = obs, self.learner._obs(obs)
-        actions, learned, finite, std_mean, self.means = _act(
-            self._acted, noise.reshape(-1), np.float32(sigma), self._sampled, self._low, self._high, self._actor_plain
+        actions, learned, finite, self._acted_std, means = _act(
+            self._acted, noise, sigma, self._sampled, self._low, self._high, self._actor_plain
         )
-        return actions, learned, finite, std_mean
+        check_finite(finite, "actor", "its output is", means, step, hint=False)
+        return actions, learned
 
     def learn(
         self,
         obs: np.ndarray,
         learned: np.ndarray,
-        reward: float,
+        rewards: np.ndarray,
+        reward_list: list[float],
         new_obs: np.ndarray,
         next_obs: np.ndarray,
-        terminated: bool,
-        truncated: bool,
-        sigma: float,
-    ) -> tuple[int, float]:
+        terminated: list[bool],
+        truncated: list[bool],
+        step: int,
+    ) -> None:
         """
-        One step's learning (the estimator, the critic's and the actor rule's steps).
+        One step's learning, as :meth:`PythonStep.learn <sb3_tocla.common.python_step.PythonStep.learn>`,
+        in one compiled call (the arguments are those of one env).
 
         :param obs: the raw observation S the action was taken in, shape (1, obs_dim)
         :param learned: the action the actor rule learns from, float32, shape (1, act_dim)
-        :param reward: the env's reward
+        :param rewards: the env's reward, shape (1,)
+        :param reward_list: the same as a list
         :param new_obs: the raw S' the env returned (the statistics take it)
         :param next_obs: the raw S' to bootstrap from (the terminal observation where a time limit's end is bootstrapped)
         :param terminated: whether V(S') counts as 0
         :param truncated: the episode was cut, not terminated
-        :param sigma: the scheduled sigma the action was drawn with
-        :return: a status (``OK`` or what was not finite) and the value concerned
+        :param step: the step's number, for an error's message
         """
         learner = self.learner
         checked = learner._obs(new_obs)
@@ -380,25 +385,43 @@ class FusedStep:
         policy = learner.policy
         actor_group = policy.actor_optimizer.param_groups[0]
         critic_group = policy.critic_optimizer.param_groups[0]
-        return _learn_step(
-            obs, learned, reward, checked, next_obs, terminated, truncated, sigma,
+        status, value = _learn_step(
+            obs, learned, reward_list[0], checked, next_obs, terminated[0], truncated[0], float(self.state.stds[0]),
             float(critic_group["lr"]), float(critic_group["kappa"]), float(actor_group["lr"]), float(actor_group["kappa"]),
-            self._step_state,
+            self._learn_args,
         )  # fmt: skip
+        if status:
+            self._refuse(status, value, step)
 
-    def read_stats(self) -> None:
-        """Take the model's statistics and update counters again (after the logs were dumped and reset)."""
-        model = self.model
-        self.stats[:] = [*(model._stats[name] for name in STATS), model._n_updates, model._n_actor_updates]
+    def _refuse(self, status: int, value: float, step: int) -> None:
+        """Raise the error the Python step raises for what the compiled step found not finite or invalid."""
+        if status == VALUE_NOT_FINITE:
+            check_finite(False, "critic", "V(S') is", np.array([value]), step, hint=False)
+        if status == CRITIC_NOT_FINITE:
+            check_finite(False, "critic", "its loss is", value, step)
+        if status == ACTOR_NOT_FINITE:
+            check_finite(False, "actor", "its loss is", value, step)
+        if status == INVALID_NORMAL:
+            self.learner._check(_INVALID_NORMAL)
+        raise AssertionError(f"unknown status {status} of the compiled step")
 
-    def write_back(self) -> None:
+    def acted_std(self) -> float | None:
+        """The mean of the learned sigma this step acted with (None where sigma is scheduled)."""
+        return self._acted_std if self.learns_std else None
+
+    def resume(self) -> None:
+        """Take the statistics and update counters again (after the logs were dumped and reset)."""
+        stats = self.state.stats
+        self.stats[:] = [*(stats.sums[name] for name in STATS), stats.updates, stats.actor_updates]
+
+    def sync(self) -> None:
         """Put the statistics, the estimator's state and the waiting states into the model's Python objects."""
-        model = self.model
+        stats = self.state.stats
         for i, name in enumerate(STATS):
-            model._stats[name] = float(self.stats[i])
-        model._n_updates = int(self.stats[N_UPDATES])
-        model._n_actor_updates = int(self.stats[N_ACTOR_UPDATES])
-        estimator = model._return_estimators[0]
+            stats.sums[name] = float(self.stats[i])
+        stats.updates = int(self.stats[N_UPDATES])
+        stats.actor_updates = int(self.stats[N_ACTOR_UPDATES])
+        estimator = self.state.estimators[0]
         if isinstance(estimator, KBoundedLambdaReturn):
             self._state.into(estimator)
         else:
@@ -409,4 +432,4 @@ class FusedStep:
         for i in range(count):
             slot = (head + i) % capacity
             waiting.append((self._pending_obs[slot : slot + 1].copy(), self._pending_actions[slot : slot + 1].copy()))
-        model._pending[0] = waiting
+        self.state.pending[0] = waiting

@@ -20,7 +20,9 @@ checks what they return and raises :class:`DivergenceError`.
 
 from __future__ import annotations
 
+import contextlib
 import math
+from collections.abc import Iterator
 
 import numpy as np
 import torch as th
@@ -31,7 +33,32 @@ from sb3_tocla.common.fast_mlp import FastMLP, unsupported_reason
 from sb3_tocla.common.obgd import ObGD, check_trace_decay
 from sb3_tocla.common.policies import OnlineActorCriticPolicy
 
-__all__ = ["AutogradLearner", "CompiledLearner", "DivergenceError", "Learner", "ObGDLearner", "compiled_unsupported_reason"]
+__all__ = [
+    "AutogradLearner",
+    "CompiledLearner",
+    "DivergenceError",
+    "Learner",
+    "ObGDLearner",
+    "compiled_unsupported_reason",
+    "flush_denormals",
+]
+
+
+@contextlib.contextmanager
+def flush_denormals() -> Iterator[None]:
+    """
+    Treat subnormal floats as zero inside the block, and restore the previous mode after it.
+
+    With batch-1 updates many gradient entries are exactly zero, Adam's moments then decay into the
+    subnormal range, and CPU arithmetic on subnormals is several times slower.
+    """
+    # torch has no getter for the mode: a subnormal times one is zero only when it is on
+    previous = th.tensor([1e-39]).mul(1.0).item() == 0.0
+    th.set_flush_denormal(True)
+    try:
+        yield
+    finally:
+        th.set_flush_denormal(previous)
 
 
 class DivergenceError(FloatingPointError):

@@ -11,7 +11,7 @@ from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.type_aliases import Schedule
 from stable_baselines3.common.utils import safe_mean
 
-__all__ = ["TRAIN_STATS", "TrainLogging"]
+__all__ = ["TRAIN_STATS", "TrainLogging", "TrainStats"]
 
 #: the sums the loop gathers between two dumps (the compiled step keeps them in an array, in this order)
 TRAIN_STATS = (
@@ -26,15 +26,63 @@ TRAIN_STATS = (
 )
 
 
+class TrainStats:
+    """
+    What the step engines count for the logs: the sums of :data:`TRAIN_STATS` since the last dump,
+    and the update counters (the number of critic update rounds, and of actor steps).
+    """
+
+    def __init__(self) -> None:
+        self.sums = dict.fromkeys(TRAIN_STATS, 0.0)
+        self.updates = 0
+        self.actor_updates = 0
+
+    def count_update(self, critic_loss: float, advantages: list[float]) -> None:
+        """
+        Count one critic update round.
+
+        :param critic_loss: its loss, the mean of 0.5 delta^2 over the round's samples
+        :param advantages: the samples' delta = target - V(S)
+        """
+        self.updates += 1
+        sums = self.sums
+        sums["critic_loss"] += critic_loss * len(advantages)
+        sums["td_error"] += sum(advantages)
+        sums["positive"] += sum(a > 0.0 for a in advantages)
+        sums["samples"] += len(advantages)
+
+    def count_actor_step(self, actor_loss: float) -> None:
+        """
+        Count one actor step.
+
+        :param actor_loss: its loss
+        """
+        self.actor_updates += 1
+        self.sums["actor_loss"] += actor_loss
+        self.sums["actor_steps"] += 1
+
+    def count_learned_std(self, mean_std: float) -> None:
+        """
+        Count one step's learned sigma.
+
+        :param mean_std: the mean of the learned sigma(S) acted with
+        """
+        self.sums["learned_std"] += mean_std
+        self.sums["learned_std_steps"] += 1
+
+    def reset_sums(self) -> None:
+        """Start the sums again (after a dump); the counters go on."""
+        for name in TRAIN_STATS:
+            self.sums[name] = 0.0
+
+
 class TrainLogging:
     """
     The online loop's logging, a part of :class:`~sb3_tocla.common.online.OnlineActorCritic`: SB3's
     ``rollout/`` and ``time/`` values, and the ``train/`` means of the updates since the last dump.
     """
 
-    _stats: dict[str, float]
-    _n_actor_updates: int
-    _n_updates: int
+    _train_stats: TrainStats
     _episode_num: int
     _num_timesteps_at_start: int
     _current_progress_remaining: float
@@ -51,17 +99,22 @@ class TrainLogging:
     def _train_log_extras(self) -> None:
         """Record algorithm-specific ``train/`` values (called when logs are dumped)."""
 
-    def _count_learned_std(self, mean_std: float) -> None:
-        self._stats["learned_std"] += mean_std
-        self._stats["learned_std_steps"] += 1
+    @property
+    def _n_updates(self) -> int:
+        """The number of critic update rounds (SB3's name; ``train/n_updates``)."""
+        return self._train_stats.updates
+
+    @_n_updates.setter
+    def _n_updates(self, value: int) -> None:
+        self._train_stats.updates = value
+
+    @property
+    def _n_actor_updates(self) -> int:
+        """The number of actor steps."""
+        return self._train_stats.actor_updates
 
     def _count_actor_step(self, actor_loss: float) -> None:
-        self._n_actor_updates += 1
-        self._stats["actor_loss"] += actor_loss
-        self._stats["actor_steps"] += 1
-
-    def _reset_train_stats(self) -> None:
-        self._stats = dict.fromkeys(TRAIN_STATS, 0.0)
+        self._train_stats.count_actor_step(actor_loss)
 
     def dump_logs(self) -> None:
         """Write the rollout, time and train statistics gathered since the last dump."""
@@ -78,7 +131,7 @@ class TrainLogging:
         self.logger.record("time/time_elapsed", int(time_elapsed), exclude="tensorboard")
         self.logger.record("time/total_timesteps", self.num_timesteps, exclude="tensorboard")
 
-        stats = self._stats
+        stats = self._train_stats.sums
         if stats["samples"] > 0:
             self.logger.record("train/critic_loss", stats["critic_loss"] / stats["samples"])
             self.logger.record("train/td_error", stats["td_error"] / stats["samples"])
@@ -94,5 +147,5 @@ class TrainLogging:
         self.logger.record("train/critic_learning_rate", self.critic_lr_schedule(self._current_progress_remaining))
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self._train_log_extras()
-        self._reset_train_stats()
+        self._train_stats.reset_sums()
         self.logger.dump(step=self.num_timesteps)
