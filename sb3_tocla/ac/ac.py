@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import math
 from typing import Any, ClassVar
 
-import numpy as np
 import torch as th
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
@@ -73,8 +71,8 @@ class AC(OnlineActorCritic):
         actor_learning_rate=5.309958359e-4,
         critic_learning_rate=8.687286902e-4,
     )
-    # the score of the sampled action A_t, not of the clipped one the env received
-    _actor_learns_from: ClassVar[str] = "sampled"
+    # the policy gradient's score step, on the sampled action A_t (not the clipped one the env received)
+    _actor_rule_kind: ClassVar[str] = "score"
 
     def __init__(
         self,
@@ -130,23 +128,3 @@ class AC(OnlineActorCritic):
     def _make_return_estimator(self) -> OneStepReturn:
         # critic target: R_{t+1} + gamma V(S_{t+1})
         return OneStepReturn(self.gamma)
-
-    def _fused_actor_rule(self) -> str | None:
-        return "score"
-
-    def _update_actor(
-        self, obs: np.ndarray, actions: np.ndarray, advantages: np.ndarray, stds: np.ndarray, rows: np.ndarray | None
-    ) -> None:
-        # one step on -delta log pi(A | S) (- beta sign(delta) H(pi(S)) where sigma is learned); with a
-        # scheduled sigma its gradient is that of (delta / sigma^2) 0.5 ||mu - A||^2
-        assert self._learner is not None
-        n_samples = len(advantages)
-        if 0.0 in advantages.tolist():  # the samples with delta = 0 have no gradient (a list: numpy's all() is slower)
-            active = np.flatnonzero(advantages)
-            if active.size == 0:
-                return
-            obs, actions, advantages, stds = obs[active], actions[active], advantages[active], stds[active]
-            rows = None if rows is None else rows[active]
-        actor_loss = self._learner.score_step(obs, actions, advantages, stds, self.entropy_coef, n_samples, rows)
-        self._check_finite(math.isfinite(actor_loss), "actor", "its loss is", actor_loss)
-        self._count_actor_step(actor_loss)

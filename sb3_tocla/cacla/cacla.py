@@ -203,7 +203,6 @@ class CACLA(CaclaActor, OnlineActorCritic):
         actor_learning_rate=4.333557417e-3,
         critic_learning_rate=7.373596187e-4,
     )
-    _logs_update_fraction: ClassVar[bool] = True
 
     def __init__(
         self,

@@ -30,8 +30,13 @@ class AlgorithmDefinition:
     _learner: Learner | None
     num_timesteps: int
 
-    #: whether ``train/actor_update_fraction`` is logged (the CACLA rule updates only when delta > 0)
-    _logs_update_fraction: ClassVar[bool] = False
+    #: what the actor rule is, the declaration every engine reads: ``"cacla"`` (CACLA, TOCLA: the
+    #: steps of :meth:`_actor_rule` toward the executed action, clip(A, low, high); the plain rule is
+    #: one step where delta > 0) or ``"score"`` (AC, FAC, StreamAC: one step on
+    #: -delta log pi(A | S) with A the sampled action mu(S) + N(0, sigma^2), the learner's ``score_step``)
+    _actor_rule_kind: ClassVar[str] = "cacla"
+    #: the entropy term's coefficient of the score step
+    entropy_coef: float = 0.0
 
     #: the algorithm's own paper values of the arguments left at None (Table III's learning rates, lambda)
     _paper_defaults: ClassVar[dict[str, Any]] = {}
@@ -61,10 +66,19 @@ class AlgorithmDefinition:
         """
         raise NotImplementedError
 
-    #: the action the actor rule learns from: ``"executed"``, clip(A, low, high) as the env received
-    #: it (the CACLA rule moves toward it), or ``"sampled"``, A = mu(S) + N(0, sigma^2) itself (the
-    #: policy gradient's score)
-    _actor_learns_from: ClassVar[str] = "executed"
+    @property
+    def _actor_learns_from(self) -> str:
+        """
+        The action the actor rule learns from: ``"executed"``, clip(A, low, high) as the env received
+        it (the CACLA rule moves toward it), or ``"sampled"``, A = mu(S) + N(0, sigma^2) itself (the
+        policy gradient's score: log N(clip(A); mu, sigma^2) has a score whose mean is not zero near the bounds).
+        """
+        return "sampled" if self._actor_rule_kind == "score" else "executed"
+
+    @property
+    def _logs_update_fraction(self) -> bool:
+        """Whether ``train/actor_update_fraction`` is logged (the CACLA rule updates only where delta > 0)."""
+        return self._actor_rule_kind == "cacla"
 
     #: whether the critic steps toward each target when it is ready (False: it learns some other
     #: way, such as CACLA's episode-end replay, and the targets only give the advantages)
@@ -74,8 +88,8 @@ class AlgorithmDefinition:
         self, obs: np.ndarray, actions: np.ndarray, advantages: np.ndarray, stds: np.ndarray, rows: np.ndarray | None
     ) -> None:
         """
-        The actor's update on a round of ready samples: the steps of :meth:`_actor_rule`, in order
-        (the policy-gradient algorithms take their score step instead).
+        The actor's update on a round of ready samples: the score step (``_actor_rule_kind``
+        ``"score"``), or the steps of :meth:`_actor_rule`, in order.
 
         :param obs: raw observations, shape (m, obs_dim)
         :param actions: the actions (see ``_actor_learns_from``), shape (m, act_dim)
@@ -83,20 +97,48 @@ class AlgorithmDefinition:
         :param stds: the scheduled sigma of each sample, shape (m,)
         :param rows: where these states are in this step's actor pass, or None
         """
+        if self._actor_rule_kind == "score":
+            self._score_update(obs, actions, advantages, stds, rows)
+            return
         for weights in self._actor_rule(obs, actions, advantages, stds):
             if self._actor_step(obs, actions, weights, rows):
                 rows = None  # the weights moved: the kept pass is stale
+
+    def _score_update(
+        self, obs: np.ndarray, actions: np.ndarray, advantages: np.ndarray, stds: np.ndarray, rows: np.ndarray | None
+    ) -> None:
+        """
+        The policy gradient's actor step: one step on -delta log pi(A | S) (- beta sign(delta) H(pi(S))
+        where sigma is learned); with a scheduled sigma its gradient is that of (delta / sigma^2)
+        0.5 ||mu - A||^2. The samples with delta = 0 have no gradient and are left out.
+
+        :param obs: raw observations, shape (m, obs_dim)
+        :param actions: the sampled actions, shape (m, act_dim)
+        :param advantages: target - V(S), shape (m,)
+        :param stds: the scheduled sigma of each sample, shape (m,)
+        :param rows: where these states are in this step's actor pass, or None
+        """
+        assert self._learner is not None
+        n_samples = len(advantages)
+        if 0.0 in advantages.tolist():  # a list: numpy's all() is slower
+            active = np.flatnonzero(advantages)
+            if active.size == 0:
+                return
+            obs, actions, advantages, stds = obs[active], actions[active], advantages[active], stds[active]
+            rows = None if rows is None else rows[active]
+        actor_loss = self._learner.score_step(obs, actions, advantages, stds, self.entropy_coef, n_samples, rows)
+        self._check_finite(math.isfinite(actor_loss), "actor", "its loss is", actor_loss)
+        self._count_actor_step(actor_loss)  # type: ignore[attr-defined]
 
     #: the decay gamma * lambda of the learner's eligibility traces (0: none; StreamAC's are on)
     _trace_decay: float = 0.0
 
     def _fused_actor_rule(self) -> str | None:
         """
-        The actor rule's name for the compiled step (:mod:`sb3_tocla.common.fused_step`): ``"cacla"``
-        (a step toward A where delta > 0) or ``"score"`` (the policy-gradient score step), or None
-        where the rule has no compiled step (the Python loop then does every step).
+        The actor rule the compiled step (:mod:`sb3_tocla.common.fused_step`) takes: ``_actor_rule_kind``,
+        or None where this algorithm's variant of it has no compiled step (the Python loop then does every step).
         """
-        return None
+        return self._actor_rule_kind
 
     #: whether learn() may use the compiled step where it applies (False: always the Python loop)
     use_fused_step: bool = True

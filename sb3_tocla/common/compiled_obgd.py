@@ -8,8 +8,11 @@ the running statistics, and passes them to the kernels as one numba struct per n
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 import torch as th
+from numba.core import types
+from numba.experimental import structref
 from torch import nn
 
 from sb3_tocla.common.fast_recipe import (
@@ -17,19 +20,57 @@ from sb3_tocla.common.fast_recipe import (
     _STEPPED,
     _TRACES_NEED_ONE_SAMPLE,
     RECIPE_ACTIVATIONS,
-    _Bundle,
-    _bundle_actor_step,
-    _bundle_critic_step,
-    _bundle_means,
-    _bundle_score_step,
-    _bundle_values,
-    _new_bundle,
+    _actor_step,
+    _critic_step,
+    _means,
+    _score_step,
+    _values,
 )
 from sb3_tocla.common.learners import ObGDLearner
 from sb3_tocla.common.obgd import ObGD
 from sb3_tocla.common.policies import OnlineActorCriticPolicy
 
 __all__ = ["CompiledObGDLearner", "compiled_obgd_unsupported_reason"]
+
+
+# What the kernels of fast_recipe read besides their inputs, as one numba struct (a "bundle", one
+# per network and batch size): a call then passes (and numba checks and unboxes) one object instead
+# of some forty arrays, which would cost more than a small network's arithmetic. The kernels read
+# its fields by these names.
+_BUNDLE_FIELDS = (
+    "norm_mode", "scale", "offset", "obs_mean", "obs_var",
+    "ws", "bs", "layer_norm", "eps", "activation", "slope",
+    "acts", "pres", "xhats", "stats", "gs", "dh", "l1s",
+    "has_head", "head_w", "head_b", "head_z", "head_g", "dh_head", "head_ew", "head_eb",
+    "squash", "low", "half_range", "ews", "ebs",
+)  # fmt: skip
+
+
+@structref.register
+class _BundleType(types.StructRef):
+    def preprocess_fields(self, fields):
+        return tuple((name, types.unliteral(t)) for name, t in fields)
+
+
+class _Bundle(structref.StructRefProxy):
+    """A network's arrays and settings for the kernels (see ``_BUNDLE_FIELDS``)."""
+
+
+structref.define_proxy(_Bundle, _BundleType, list(_BUNDLE_FIELDS))
+
+
+@numba.njit(cache=True)
+def _new_bundle(
+    norm_mode, scale, offset, obs_mean, obs_var, ws, bs, layer_norm, eps, activation, slope,
+    acts, pres, xhats, stats, gs, dh, l1s, has_head, head_w, head_b, head_z, head_g, dh_head, head_ew, head_eb,
+    squash, low, half_range, ews, ebs,
+):  # fmt: skip  # pragma: no cover - compiled
+    # _Bundle(...) from Python compiles its constructor again in every process; this one is cached
+    return _Bundle(
+        norm_mode, scale, offset, obs_mean, obs_var, ws, bs, layer_norm, eps, activation, slope,
+        acts, pres, xhats, stats, gs, dh, l1s, has_head, head_w, head_b, head_z, head_g, dh_head, head_ew, head_eb,
+        squash, low, half_range, ews, ebs,
+    )  # fmt: skip
 
 
 def _linear_layers(net: nn.Module) -> tuple[list[nn.Linear], bool, list[nn.Module]] | str:
@@ -323,14 +364,14 @@ class CompiledObGDLearner(ObGDLearner):
 
     def means(self, obs: np.ndarray) -> tuple[np.ndarray, bool]:
         obs = self._obs(obs)
-        means, stds, finite = _bundle_means(obs, self._bundle(self._actor, len(obs))[0])
+        means, stds, finite = _means(obs, self._bundle(self._actor, len(obs))[0])
         if self._has_head:
             self.stds = stds
         return means, finite
 
     def values(self, obs: np.ndarray) -> tuple[np.ndarray, bool]:
         obs = self._obs(obs)
-        return _bundle_values(obs, self._bundle(self._critic, len(obs))[0])
+        return _values(obs, self._bundle(self._critic, len(obs))[0])
 
     def critic_step(self, obs: np.ndarray, targets: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
         obs = self._obs(obs)
@@ -338,7 +379,7 @@ class CompiledObGDLearner(ObGDLearner):
         bundle, pending = self._bundle(self._critic, len(obs), decay > 0.0 and len(obs) == 1)
         lr, kappa = self._hyper(self.policy.critic_optimizer)
         targets = self._per_sample(targets, len(obs), "targets")
-        values, status = _bundle_critic_step(obs, targets, float(decay), lr, kappa, bundle)
+        values, status = _critic_step(obs, targets, float(decay), lr, kappa, bundle)
         self._check(status)
         self._commit(self._critic, pending, status)
         return values
@@ -351,7 +392,7 @@ class CompiledObGDLearner(ObGDLearner):
         actions, weights = self._actions(actions, n), self._per_sample(weights, n, "weights")
         lr, kappa = self._hyper(self.policy.actor_optimizer)
         bundle = self._bundle(self._actor, n)[0]
-        return _bundle_actor_step(obs, actions, weights, float(denominator), lr, kappa, bundle)[0]
+        return _actor_step(obs, actions, weights, float(denominator), lr, kappa, bundle)[0]
 
     def score_step(
         self,
@@ -371,7 +412,7 @@ class CompiledObGDLearner(ObGDLearner):
         decay = self.trace_decay
         bundle, pending = self._bundle(self._actor, n, decay > 0.0 and n == 1 and denominator == 1)
         lr, kappa = self._hyper(self.policy.actor_optimizer)
-        loss, status = _bundle_score_step(
+        loss, status = _score_step(
             obs, actions, advantages, stds, float(entropy_coef), float(denominator), float(decay), lr, kappa, bundle
         )
         self._check(status)

@@ -30,13 +30,10 @@ from __future__ import annotations
 
 import numba
 import numpy as np
-from llvmlite import ir
-from numba.core import cgutils, types
-from numba.experimental import structref
-from numba.extending import intrinsic
 from torch import nn
 
 from sb3_tocla.common.normalization import CLIP, EPSILON
+from sb3_tocla.common.simd import fma32, vabs_sum, vdot, vtrace
 
 __all__ = ["RECIPE_ACTIVATIONS"]
 
@@ -53,171 +50,6 @@ _TRACE, _OUTER, _BATCH = 0, 1, 2
 _NO_STEP, _STEPPED, _TRACES_NEED_ONE_SAMPLE, _INVALID_NORMAL = 0, 1, 2, 3
 _LOG_SQRT_2PI = float(np.log(np.sqrt(2.0 * np.pi)))
 _ENTROPY_CONSTANT = 0.5 + 0.5 * float(np.log(2.0 * np.pi))
-
-
-@intrinsic
-def _fma(typingctx, a, b, c):  # pragma: no cover - compiled
-    """a * b + c rounded once (as torch's ``add_(t, alpha=...)``, which is a fused multiply-add)."""
-    if not all(isinstance(t, types.Float) and t.bitwidth == 32 for t in (a, b, c)):
-        return None
-
-    def codegen(context, builder, signature, args):
-        return builder.fma(*args)
-
-    return types.float32(types.float32, types.float32, types.float32), codegen
-
-
-# The dot products and L1 sums are written as explicit vector code: without fast-math the compiler
-# may not reorder a float sum, so it would leave them scalar. Each keeps _LANES partial sums (lane k
-# sums the elements k, k + _LANES, ... in order), adds them pairwise, then the remaining elements in
-# order: one fixed order, on any CPU.
-_LANES = 8
-_F32 = ir.FloatType()
-_VECTOR = ir.VectorType(_F32, _LANES)
-
-
-def _is_row(t: types.Type) -> bool:
-    return isinstance(t, types.Array) and t.dtype == types.float32 and t.ndim == 1 and t.layout == "C"
-
-
-def _vector_op(builder: ir.IRBuilder, name: str, n_args: int) -> ir.Function:
-    function_type = ir.FunctionType(_VECTOR, [_VECTOR] * n_args)
-    return cgutils.get_or_insert_function(builder.module, function_type, f"llvm.{name}.v{_LANES}f32")
-
-
-def _splat(builder: ir.IRBuilder, value: ir.Value) -> ir.Value:
-    vector = ir.Constant(_VECTOR, ir.Undefined)
-    for k in range(_LANES):
-        vector = builder.insert_element(vector, value, ir.Constant(ir.IntType(32), k))
-    return vector
-
-
-def _lane_sum(builder: ir.IRBuilder, vector: ir.Value) -> ir.Value:
-    lanes = [builder.extract_element(vector, ir.Constant(ir.IntType(32), k)) for k in range(_LANES)]
-    while len(lanes) > 1:
-        lanes = [builder.fadd(lanes[k], lanes[k + 1]) for k in range(0, len(lanes), 2)]
-    return lanes[0]
-
-
-def _lane_loops(builder: ir.IRBuilder, n: ir.Value, block, between, element) -> None:
-    """``block(j)`` for j = 0, _LANES, ... while j + _LANES <= n, then ``between()``, then ``element(j)`` for the rest."""
-    step = ir.Constant(n.type, _LANES)
-    blocks = builder.sdiv(n, step)
-    with cgutils.for_range(builder, blocks) as loop:
-        block(builder.mul(loop.index, step))
-    between()
-    with cgutils.for_range_slice(builder, builder.mul(blocks, step), n, ir.Constant(n.type, 1), inc=True) as (j, _):
-        element(j)
-
-
-def _vector_pointer(builder: ir.IRBuilder, pointer: ir.Value, j: ir.Value) -> ir.Value:
-    return builder.bitcast(builder.gep(pointer, [j]), _VECTOR.as_pointer())
-
-
-def _data(context, builder, array_type: types.Array, array: ir.Value) -> ir.Value:
-    return context.make_array(array_type)(context, builder, array).data
-
-
-@intrinsic
-def _vdot(typingctx, a, b, n):  # pragma: no cover - compiled
-    """sum_j a[j] b[j] over the first n elements, in float32 with fused multiply-adds (see _LANES)."""
-    if not (_is_row(a) and _is_row(b) and isinstance(n, types.Integer)):
-        return None
-
-    def codegen(context, builder, signature, args):
-        x, y = (_data(context, builder, t, v) for t, v in zip(signature.args[:2], args[:2], strict=True))
-        fma = _vector_op(builder, "fma", 3)
-        lanes = cgutils.alloca_once_value(builder, ir.Constant(_VECTOR, None))
-        total = cgutils.alloca_once_value(builder, ir.Constant(_F32, 0.0))
-
-        def block(j):
-            vx = builder.load(_vector_pointer(builder, x, j), align=4)
-            vy = builder.load(_vector_pointer(builder, y, j), align=4)
-            builder.store(builder.call(fma, [vx, vy, builder.load(lanes)]), lanes)
-
-        def element(j):
-            xj, yj = builder.load(builder.gep(x, [j])), builder.load(builder.gep(y, [j]))
-            builder.store(builder.fma(xj, yj, builder.load(total)), total)
-
-        _lane_loops(builder, args[2], block, lambda: builder.store(_lane_sum(builder, builder.load(lanes)), total), element)
-        return builder.load(total)
-
-    return types.float32(a, b, n), codegen
-
-
-def _abs_sum_codegen(builder: ir.IRBuilder, n: ir.Value, vector_at, value_at) -> ir.Value:
-    """sum |v| in float64 from float32 lanes, v the vectors ``vector_at(j)`` and then the values ``value_at(j)``."""
-    fabs = _vector_op(builder, "fabs", 1)
-    lanes = cgutils.alloca_once_value(builder, ir.Constant(_VECTOR, None))
-    total = cgutils.alloca_once_value(builder, ir.Constant(ir.DoubleType(), 0.0))
-
-    def block(j):
-        builder.store(builder.fadd(builder.load(lanes), builder.call(fabs, [vector_at(j)])), lanes)
-
-    def element(j):
-        magnitude = builder.fpext(
-            builder.call(builder.module.declare_intrinsic("llvm.fabs", [_F32]), [value_at(j)]), ir.DoubleType()
-        )
-        builder.store(builder.fadd(builder.load(total), magnitude), total)
-
-    def between():
-        builder.store(builder.fpext(_lane_sum(builder, builder.load(lanes)), ir.DoubleType()), total)
-
-    _lane_loops(builder, n, block, between, element)
-    return builder.load(total)
-
-
-@intrinsic
-def _vabs_sum(typingctx, a, n):  # pragma: no cover - compiled
-    """sum_j |a[j]| over the first n elements, in float64 from float32 lanes (see _LANES)."""
-    if not (_is_row(a) and isinstance(n, types.Integer)):
-        return None
-
-    def codegen(context, builder, signature, args):
-        x = _data(context, builder, signature.args[0], args[0])
-        return _abs_sum_codegen(
-            builder,
-            args[1],
-            lambda j: builder.load(_vector_pointer(builder, x, j), align=4),
-            lambda j: builder.load(builder.gep(x, [j])),
-        )
-
-    return types.float64(a, n), codegen
-
-
-@intrinsic
-def _vtrace(typingctx, e, h, g, decay, n):  # pragma: no cover - compiled
-    """
-    e[j] <- e[j] * decay + g * h[j] (ObGD's ``trace.mul_(decay).add_(grad)``, grad = g h) for the first
-    n elements, and sum_j |e[j]| afterwards, as :func:`_vabs_sum`.
-    """
-    if not (_is_row(e) and _is_row(h) and g == types.float32 and decay == types.float32 and isinstance(n, types.Integer)):
-        return None
-
-    def codegen(context, builder, signature, args):
-        x = _data(context, builder, signature.args[0], args[0])
-        y = _data(context, builder, signature.args[1], args[1])
-        g_value, decay_value = args[2], args[3]
-        g_vector, decay_vector = _splat(builder, g_value), _splat(builder, decay_value)
-
-        def vector_at(j):
-            pointer = _vector_pointer(builder, x, j)
-            old = builder.load(pointer, align=4)
-            gradient = builder.fmul(g_vector, builder.load(_vector_pointer(builder, y, j), align=4))
-            new = builder.fadd(builder.fmul(old, decay_vector), gradient)
-            builder.store(new, pointer, align=4)
-            return new
-
-        def value_at(j):
-            pointer = builder.gep(x, [j])
-            gradient = builder.fmul(g_value, builder.load(builder.gep(y, [j])))
-            new = builder.fadd(builder.fmul(builder.load(pointer), decay_value), gradient)
-            builder.store(new, pointer)
-            return new
-
-        return _abs_sum_codegen(builder, args[4], vector_at, value_at)
-
-    return types.float64(e, h, g, decay, n), codegen
 
 
 @numba.njit(**_JIT)
@@ -251,7 +83,7 @@ def _linear(w, b, x, out, n):  # pragma: no cover - compiled
     n_out, n_in = w.shape
     for s in range(n):
         for i in range(n_out):
-            out[s, i] = _vdot(w[i], x[s], n_in) + b[i]
+            out[s, i] = vdot(w[i], x[s], n_in) + b[i]
 
 
 @numba.njit(**_JIT)
@@ -303,7 +135,7 @@ def _propagate(w, g, dh, n, accumulate):  # pragma: no cover - compiled
         for i in range(n_out):
             gi = g[s, i]
             for j in range(n_in):
-                dh[s, j] = _fma(gi, w[i, j], dh[s, j])
+                dh[s, j] = fma32(gi, w[i, j], dh[s, j])
 
 
 @numba.njit(**_JIT)
@@ -315,7 +147,7 @@ def _grad_row(g, h, n, i, row, n_in):  # pragma: no cover - compiled
     for s in range(1, n):
         gi = g[s, i]
         for j in range(n_in):
-            row[0, j] = _fma(gi, h[s, j], row[0, j])
+            row[0, j] = fma32(gi, h[s, j], row[0, j])
 
 
 @numba.njit(**_JIT)
@@ -337,18 +169,18 @@ def _layer_l1(w, g, h, n, mode, ew, eb, decay, row):  # pragma: no cover - compi
         sum_g = 0.0
         for i in range(n_out):
             sum_g += abs(g[0, i])
-        return np.float32(sum_g * _vabs_sum(h[0], n_in)), np.float32(sum_g)
+        return np.float32(sum_g * vabs_sum(h[0], n_in)), np.float32(sum_g)
     l1_w = 0.0
     l1_b = 0.0
     for i in range(n_out):
         if mode == _TRACE:
             gi = g[0, i]
-            l1_w += _vtrace(ew[i], h[0], gi, decay, n_in)
+            l1_w += vtrace(ew[i], h[0], gi, decay, n_in)
             eb[i] = eb[i] * decay + gi
             l1_b += abs(eb[i])
         else:
             _grad_row(g, h, n, i, row, n_in)
-            l1_w += _vabs_sum(row[0], n_in)
+            l1_w += vabs_sum(row[0], n_in)
             l1_b += abs(_bias_grad(g, n, i))
     return np.float32(l1_w), np.float32(l1_b)
 
@@ -360,18 +192,18 @@ def _layer_step(w, b, g, h, n, mode, ew, eb, alpha, row):  # pragma: no cover - 
     for i in range(n_out):
         if mode == _TRACE:
             for j in range(n_in):
-                w[i, j] = _fma(ew[i, j], alpha, w[i, j])
-            b[i] = _fma(eb[i], alpha, b[i])
+                w[i, j] = fma32(ew[i, j], alpha, w[i, j])
+            b[i] = fma32(eb[i], alpha, b[i])
         elif mode == _OUTER:
             gi = g[0, i]
             for j in range(n_in):
-                w[i, j] = _fma(gi * h[0, j], alpha, w[i, j])
-            b[i] = _fma(gi, alpha, b[i])
+                w[i, j] = fma32(gi * h[0, j], alpha, w[i, j])
+            b[i] = fma32(gi, alpha, b[i])
         else:
             _grad_row(g, h, n, i, row, n_in)
             for j in range(n_in):
-                w[i, j] = _fma(row[0, j], alpha, w[i, j])
-            b[i] = _fma(_bias_grad(g, n, i), alpha, b[i])
+                w[i, j] = fma32(row[0, j], alpha, w[i, j])
+            b[i] = fma32(_bias_grad(g, n, i), alpha, b[i])
 
 
 @numba.njit(**_JIT)
@@ -505,12 +337,12 @@ def _all_finite(a):  # pragma: no cover - compiled
 
 
 @numba.njit(**_JIT)
-def _means(
-    obs, norm_mode, scale, offset, obs_mean, obs_var,
-    ws, bs, layer_norm, eps, activation, slope, acts, pres, xhats, stats,
-    has_head, head_w, head_b, head_z, squash, low, half_range,
-):  # fmt: skip  # pragma: no cover - compiled
+def _means(obs, b):  # pragma: no cover - compiled
     """mu(S) (and sigma(S) with the head), and whether they are all finite."""
+    norm_mode, scale, offset, obs_mean, obs_var, ws = b.norm_mode, b.scale, b.offset, b.obs_mean, b.obs_var, b.ws
+    bs, layer_norm, eps, activation, slope, acts, pres = b.bs, b.layer_norm, b.eps, b.activation, b.slope, b.acts, b.pres
+    xhats, stats, has_head, head_w, head_b, head_z = b.xhats, b.stats, b.has_head, b.head_w, b.head_b, b.head_z
+    squash, low, half_range = b.squash, b.low, b.half_range
     n = obs.shape[0]
     _features(obs, norm_mode, scale, offset, obs_mean, obs_var, acts[0])
     _forward(ws, bs, layer_norm, eps, activation, slope, acts, pres, xhats, stats, n)
@@ -532,10 +364,11 @@ def _means(
 
 
 @numba.njit(**_JIT)
-def _values(
-    obs, norm_mode, scale, offset, obs_mean, obs_var, ws, bs, layer_norm, eps, activation, slope, acts, pres, xhats, stats,
-):  # fmt: skip  # pragma: no cover - compiled
+def _values(obs, b):  # pragma: no cover - compiled
     """V(S) in float64, and whether it is all finite."""
+    norm_mode, scale, offset, obs_mean, obs_var, ws = b.norm_mode, b.scale, b.offset, b.obs_mean, b.obs_var, b.ws
+    bs, layer_norm, eps, activation, slope, acts, pres = b.bs, b.layer_norm, b.eps, b.activation, b.slope, b.acts, b.pres
+    xhats, stats = b.xhats, b.stats
     n = obs.shape[0]
     _features(obs, norm_mode, scale, offset, obs_mean, obs_var, acts[0])
     _forward(ws, bs, layer_norm, eps, activation, slope, acts, pres, xhats, stats, n)
@@ -547,14 +380,12 @@ def _values(
 
 
 @numba.njit(**_JIT)
-def _critic_step(
-    obs, targets, decay, lr, kappa, norm_mode, scale, offset, obs_mean, obs_var,
-    ws, bs, layer_norm, eps, activation, slope, acts, pres, xhats, stats, gs, dh, l1s, ews, ebs,
-):  # fmt: skip  # pragma: no cover - compiled
+def _critic_step(obs, targets, decay, lr, kappa, b):  # pragma: no cover - compiled
     """ObGDLearner.critic_step: V(S) before the step, and what happened (``_NO_STEP``, ``_STEPPED``, ...)."""
+    ws, bs, layer_norm, activation, slope, acts, pres = b.ws, b.bs, b.layer_norm, b.activation, b.slope, b.acts, b.pres
+    xhats, stats, gs, dh, l1s, ews, ebs = b.xhats, b.stats, b.gs, b.dh, b.l1s, b.ews, b.ebs
     n = obs.shape[0]
-    values, _ = _values(obs, norm_mode, scale, offset, obs_mean, obs_var, ws, bs, layer_norm, eps, activation, slope,
-                        acts, pres, xhats, stats)  # fmt: skip
+    values, _ = _values(obs, b)
     errors = targets - values
     error_scale = _error_scale(errors, n)
     if not (np.isfinite(error_scale) and error_scale > 0.0):
@@ -582,11 +413,11 @@ def _critic_step(
 
 
 @numba.njit(**_JIT)
-def _actor_step(
-    obs, actions, weights, denominator, lr, kappa, norm_mode, scale, offset, obs_mean, obs_var,
-    ws, bs, layer_norm, eps, activation, slope, acts, pres, xhats, stats, gs, dh, l1s, squash, low, half_range,
-):  # fmt: skip  # pragma: no cover - compiled
+def _actor_step(obs, actions, weights, denominator, lr, kappa, b):  # pragma: no cover - compiled
     """ObGDLearner.actor_step (y = u . mu(S), delta = w ||A - mu(S)||): the loss before the step, and what happened."""
+    norm_mode, scale, offset, obs_mean, obs_var, ws = b.norm_mode, b.scale, b.offset, b.obs_mean, b.obs_var, b.ws
+    bs, layer_norm, eps, activation, slope, acts, pres = b.bs, b.layer_norm, b.eps, b.activation, b.slope, b.acts, b.pres
+    xhats, stats, gs, dh, l1s, squash, low, half_range = b.xhats, b.stats, b.gs, b.dh, b.l1s, b.squash, b.low, b.half_range
     n = obs.shape[0]
     _features(obs, norm_mode, scale, offset, obs_mean, obs_var, acts[0])
     _forward(ws, bs, layer_norm, eps, activation, slope, acts, pres, xhats, stats, n)
@@ -644,14 +475,17 @@ def _actor_step(
 
 @numba.njit(**_JIT)
 def _score_step(
-    obs, actions, advantages, scheduled_stds, entropy_coef, denominator, decay, lr, kappa,
-    norm_mode, scale, offset, obs_mean, obs_var, ws, bs, layer_norm, eps, activation, slope, acts, pres, xhats, stats,
-    gs, dh, l1s, has_head, head_w, head_b, head_z, head_g, dh_head, head_ew, head_eb, squash, low, half_range, ews, ebs,
-):  # fmt: skip  # pragma: no cover - compiled
+    obs, actions, advantages, scheduled_stds, entropy_coef, denominator, decay, lr, kappa, b
+):  # pragma: no cover - compiled
     """
     ObGDLearner.score_step (y = log pi(A | S) + entropy_coef sign(delta) H(pi(. | S)), delta = the
     advantage): the loss before the step, and what happened.
     """
+    norm_mode, scale, offset, obs_mean, obs_var, ws = b.norm_mode, b.scale, b.offset, b.obs_mean, b.obs_var, b.ws
+    bs, layer_norm, eps, activation, slope, acts, pres = b.bs, b.layer_norm, b.eps, b.activation, b.slope, b.acts, b.pres
+    xhats, stats, gs, dh, l1s, has_head, head_w = b.xhats, b.stats, b.gs, b.dh, b.l1s, b.has_head, b.head_w
+    head_b, head_z, head_g, dh_head, head_ew, head_eb = b.head_b, b.head_z, b.head_g, b.dh_head, b.head_ew, b.head_eb
+    squash, low, half_range, ews, ebs = b.squash, b.low, b.half_range, b.ews, b.ebs
     n = obs.shape[0]
     _features(obs, norm_mode, scale, offset, obs_mean, obs_var, acts[0])
     _forward(ws, bs, layer_norm, eps, activation, slope, acts, pres, xhats, stats, n)
@@ -732,88 +566,3 @@ def _score_step(
     _network_step(ws, bs, gs, acts, n, mode, ews, ebs, np.float32(size * error), dh[:1], has_head,
                   (head_w, head_b, head_g, head_ew, head_eb))  # fmt: skip
     return loss, _STEPPED
-
-
-# What the kernels read besides their inputs, as one numba struct: a call then passes (and numba
-# checks and unboxes) one object instead of some forty arrays, which would cost more than a small
-# network's arithmetic. The fields are the arguments of the kernels above, by name.
-_BUNDLE_FIELDS = (
-    "norm_mode", "scale", "offset", "obs_mean", "obs_var",
-    "ws", "bs", "layer_norm", "eps", "activation", "slope",
-    "acts", "pres", "xhats", "stats", "gs", "dh", "l1s",
-    "has_head", "head_w", "head_b", "head_z", "head_g", "dh_head", "head_ew", "head_eb",
-    "squash", "low", "half_range", "ews", "ebs",
-)  # fmt: skip
-
-
-@structref.register
-class _BundleType(types.StructRef):
-    def preprocess_fields(self, fields):
-        return tuple((name, types.unliteral(t)) for name, t in fields)
-
-
-class _Bundle(structref.StructRefProxy):
-    """A network's arrays and settings for the kernels (see ``_BUNDLE_FIELDS``)."""
-
-
-structref.define_proxy(_Bundle, _BundleType, list(_BUNDLE_FIELDS))
-
-
-@numba.njit(cache=True)
-def _new_bundle(
-    norm_mode, scale, offset, obs_mean, obs_var, ws, bs, layer_norm, eps, activation, slope,
-    acts, pres, xhats, stats, gs, dh, l1s, has_head, head_w, head_b, head_z, head_g, dh_head, head_ew, head_eb,
-    squash, low, half_range, ews, ebs,
-):  # fmt: skip  # pragma: no cover - compiled
-    # _Bundle(...) from Python compiles its constructor again in every process; this one is cached
-    return _Bundle(
-        norm_mode, scale, offset, obs_mean, obs_var, ws, bs, layer_norm, eps, activation, slope,
-        acts, pres, xhats, stats, gs, dh, l1s, has_head, head_w, head_b, head_z, head_g, dh_head, head_ew, head_eb,
-        squash, low, half_range, ews, ebs,
-    )  # fmt: skip
-
-
-@numba.njit(**_JIT)
-def _bundle_means(obs, b):  # pragma: no cover - compiled
-    return _means(
-        obs, b.norm_mode, b.scale, b.offset, b.obs_mean, b.obs_var, b.ws, b.bs, b.layer_norm, b.eps, b.activation, b.slope,
-        b.acts, b.pres, b.xhats, b.stats, b.has_head, b.head_w, b.head_b, b.head_z, b.squash, b.low, b.half_range,
-    )  # fmt: skip
-
-
-@numba.njit(**_JIT)
-def _bundle_values(obs, b):  # pragma: no cover - compiled
-    return _values(
-        obs, b.norm_mode, b.scale, b.offset, b.obs_mean, b.obs_var, b.ws, b.bs, b.layer_norm, b.eps, b.activation, b.slope,
-        b.acts, b.pres, b.xhats, b.stats,
-    )  # fmt: skip
-
-
-@numba.njit(**_JIT)
-def _bundle_critic_step(obs, targets, decay, lr, kappa, b):  # pragma: no cover - compiled
-    return _critic_step(
-        obs, targets, decay, lr, kappa, b.norm_mode, b.scale, b.offset, b.obs_mean, b.obs_var,
-        b.ws, b.bs, b.layer_norm, b.eps, b.activation, b.slope, b.acts, b.pres, b.xhats, b.stats, b.gs, b.dh, b.l1s,
-        b.ews, b.ebs,
-    )  # fmt: skip
-
-
-@numba.njit(**_JIT)
-def _bundle_actor_step(obs, actions, weights, denominator, lr, kappa, b):  # pragma: no cover - compiled
-    return _actor_step(
-        obs, actions, weights, denominator, lr, kappa, b.norm_mode, b.scale, b.offset, b.obs_mean, b.obs_var,
-        b.ws, b.bs, b.layer_norm, b.eps, b.activation, b.slope, b.acts, b.pres, b.xhats, b.stats, b.gs, b.dh, b.l1s,
-        b.squash, b.low, b.half_range,
-    )  # fmt: skip
-
-
-@numba.njit(**_JIT)
-def _bundle_score_step(
-    obs, actions, advantages, scheduled_stds, entropy_coef, denominator, decay, lr, kappa, b
-):  # pragma: no cover - compiled
-    return _score_step(
-        obs, actions, advantages, scheduled_stds, entropy_coef, denominator, decay, lr, kappa,
-        b.norm_mode, b.scale, b.offset, b.obs_mean, b.obs_var, b.ws, b.bs, b.layer_norm, b.eps, b.activation, b.slope,
-        b.acts, b.pres, b.xhats, b.stats, b.gs, b.dh, b.l1s, b.has_head, b.head_w, b.head_b, b.head_z, b.head_g,
-        b.dh_head, b.head_ew, b.head_eb, b.squash, b.low, b.half_range, b.ews, b.ebs,
-    )  # fmt: skip

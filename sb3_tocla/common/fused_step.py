@@ -33,14 +33,7 @@ from numba.experimental import structref
 
 from sb3_tocla.common.compiled_obgd import CompiledObGDLearner
 from sb3_tocla.common.fast_lambda_return import KBoundedState, kbounded_step, one_step_target
-from sb3_tocla.common.fast_recipe import (
-    _INVALID_NORMAL,
-    _bundle_actor_step,
-    _bundle_critic_step,
-    _bundle_means,
-    _bundle_score_step,
-    _bundle_values,
-)
+from sb3_tocla.common.fast_recipe import _INVALID_NORMAL, _actor_step, _critic_step, _means, _score_step, _values
 from sb3_tocla.common.lambda_return import KBoundedLambdaReturn, OneStepReturn
 from sb3_tocla.common.normalization import _merge_one, _scale_one
 from sb3_tocla.common.step_state import StepState, check_finite
@@ -62,7 +55,7 @@ N_UPDATES, N_ACTOR_UPDATES = len(STATS), len(STATS) + 1
 @numba.njit(**_JIT)
 def _act(obs, noise, sigma, sampled, low, high, actor):  # pragma: no cover - compiled
     """A = clip(mu(S) + s noise) with s the learned sigma(S) or the scheduled one; the mean of s, finite."""
-    means, stds, finite = _bundle_means(obs, actor)
+    means, stds, finite = _means(obs, actor)
     n_act = means.shape[1]
     actions = np.empty((1, n_act), dtype=np.float32)
     learned = np.empty((1, n_act), dtype=np.float32)
@@ -82,24 +75,28 @@ def _act(obs, noise, sigma, sampled, low, high, actor):  # pragma: no cover - co
 
 @numba.njit(**_JIT)
 def _learn(
-    obs, action, reward, new_obs, next_obs, terminated, truncated,
-    running, obs_mean, obs_var, obs_count,
-    scaling, returns, ret_mean, ret_var, ret_count, gamma,
-    horizon, decay, value_weight, front_b, front_a, back, maps, sizes, indices, targets,
-    pending_obs, pending_actions, queue,
-    rule, sigmas, entropy_coef, trace_decay, critic_lr, critic_kappa, actor_lr, actor_kappa, critic, actor, stats, scaled,
+    obs, action, reward, new_obs, next_obs, terminated, truncated, sigma, critic_lr, critic_kappa, actor_lr, actor_kappa, b
 ):  # fmt: skip  # pragma: no cover - compiled
     """
-    One step's learning, as the Python loop does it (see the module's docstring); returns a status
-    and the value it concerns. ``horizon`` 0 is TD(0) (OneStepReturn), else the K-bounded return.
+    One step's learning, as the Python step does it (see the module's docstring), with the arrays and
+    settings of ``b`` (a ``_LearnArgs``); returns a status and the value it concerns. ``horizon`` 0 is
+    TD(0) (OneStepReturn), else the K-bounded return.
     """
+    running, obs_mean, obs_var, obs_count = b.running, b.obs_mean, b.obs_var, b.obs_count
+    scaling, returns, ret_mean, ret_var, ret_count, gamma = b.scaling, b.returns, b.ret_mean, b.ret_var, b.ret_count, b.gamma
+    horizon, decay, value_weight, front_b, front_a, back = b.horizon, b.decay, b.value_weight, b.front_b, b.front_a, b.back
+    maps, sizes, indices, targets = b.maps, b.sizes, b.indices, b.targets
+    pending_obs, pending_actions, queue = b.pending_obs, b.pending_actions, b.queue
+    rule, sigmas, entropy_coef, trace_decay = b.rule, b.sigmas, b.entropy_coef, b.trace_decay
+    critic, actor, stats, scaled = b.critic, b.actor, b.stats, b.scaled
+    sigmas[0] = sigma
     if running:
         _merge_one(obs_mean, obs_var, obs_count, new_obs.ravel())
     reward64 = np.float64(reward)
     if scaling:
         _scale_one(returns, ret_mean, ret_var, ret_count, reward64, terminated or truncated, gamma, scaled)
         reward64 = np.float64(scaled[0])
-    values, finite = _bundle_values(next_obs, critic)
+    values, finite = _values(next_obs, critic)
     if not finite:
         return VALUE_NOT_FINITE, values[0]
     # the waiting (S, A): a ring buffer, queue = (index of the oldest, count)
@@ -125,14 +122,14 @@ def _learn(
         s_obs = pending_obs[head : head + 1]
         s_action = pending_actions[head : head + 1]
         target = targets[r : r + 1]
-        before, _ = _bundle_critic_step(s_obs, target, trace_decay, critic_lr, critic_kappa, critic)
+        before, _ = _critic_step(s_obs, target, trace_decay, critic_lr, critic_kappa, critic)
         advantage = target[0] - before[0]
         critic_loss = 0.5 * (advantage * advantage) / 1
         if not np.isfinite(critic_loss):
             return CRITIC_NOT_FINITE, critic_loss
         if rule == 0:
             if advantage > 0.0:
-                loss, _ = _bundle_actor_step(s_obs, s_action, weights, 1.0, actor_lr, actor_kappa, actor)
+                loss, _ = _actor_step(s_obs, s_action, weights, 1.0, actor_lr, actor_kappa, actor)
                 if not np.isfinite(loss):
                     return ACTOR_NOT_FINITE, loss
                 stats[N_ACTOR_UPDATES] += 1.0
@@ -140,7 +137,7 @@ def _learn(
                 stats[ACTOR_STEPS] += 1.0
         elif advantage != 0.0:
             advantages = np.full(1, advantage)
-            loss, status = _bundle_score_step(s_obs, s_action, advantages, sigmas, entropy_coef, 1.0, trace_decay,
+            loss, status = _score_step(s_obs, s_action, advantages, sigmas, entropy_coef, 1.0, trace_decay,
                                               actor_lr, actor_kappa, actor)  # fmt: skip
             if status == _INVALID_NORMAL:
                 return INVALID_NORMAL, loss
@@ -191,22 +188,6 @@ def _new_learn_args(
         running, obs_mean, obs_var, obs_count, scaling, returns, ret_mean, ret_var, ret_count, gamma,
         horizon, decay, value_weight, front_b, front_a, back, maps, sizes, indices, targets,
         pending_obs, pending_actions, queue, rule, sigmas, entropy_coef, trace_decay, critic, actor, stats, scaled,
-    )  # fmt: skip
-
-
-@numba.njit(**_JIT)
-def _learn_step(
-    obs, action, reward, new_obs, next_obs, terminated, truncated, sigma, critic_lr, critic_kappa, actor_lr, actor_kappa, b
-):  # fmt: skip  # pragma: no cover - compiled
-    b.sigmas[0] = sigma
-    return _learn(
-        obs, action, reward, new_obs, next_obs, terminated, truncated,
-        b.running, b.obs_mean, b.obs_var, b.obs_count,
-        b.scaling, b.returns, b.ret_mean, b.ret_var, b.ret_count, b.gamma,
-        b.horizon, b.decay, b.value_weight, b.front_b, b.front_a, b.back, b.maps, b.sizes, b.indices, b.targets,
-        b.pending_obs, b.pending_actions, b.queue,
-        b.rule, b.sigmas, b.entropy_coef, b.trace_decay, critic_lr, critic_kappa, actor_lr, actor_kappa, b.critic,
-        b.actor, b.stats, b.scaled,
     )  # fmt: skip
 
 
@@ -385,7 +366,7 @@ class FusedStep:
         policy = learner.policy
         actor_group = policy.actor_optimizer.param_groups[0]
         critic_group = policy.critic_optimizer.param_groups[0]
-        status, value = _learn_step(
+        status, value = _learn(
             obs, learned, reward_list[0], checked, next_obs, terminated[0], truncated[0], float(self.state.stds[0]),
             float(critic_group["lr"]), float(critic_group["kappa"]), float(actor_group["lr"]), float(actor_group["kappa"]),
             self._learn_args,

@@ -296,7 +296,7 @@ class OnlineActorCritic(AlgorithmDefinition, TrainLogging, Saving):
             learns_from=self._actor_learns_from,
             compiled_rule=self._fused_actor_rule(),
             critic_learns_online=self._critic_learns_online,
-            entropy_coef=float(getattr(self, "entropy_coef", 0.0)),
+            entropy_coef=float(self.entropy_coef),
             gamma=float(self.gamma),
             update_actor=self._update_actor,
             observe_transitions=self._observe_transitions,

@@ -80,7 +80,6 @@ class TOCLA(ForwardTDCritic, CaclaActor, OnlineActorCritic):
         critic_learning_rate=1.125209337e-3,
         td_lambda=0.5306405172,
     )
-    _logs_update_fraction: ClassVar[bool] = True
 
     def __init__(
         self,
