@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-__all__ = ["cacla_weights", "policy_gradient_weights", "variance_scaled_repeats"]
+__all__ = ["cacla_weight", "cacla_weights", "policy_gradient_weights", "variance_scaled_repeats"]
 
 
 def policy_gradient_weights(advantages: np.ndarray, stds: np.ndarray) -> np.ndarray:
@@ -29,14 +29,26 @@ def policy_gradient_weights(advantages: np.ndarray, stds: np.ndarray) -> np.ndar
     return advantages / np.square(stds)
 
 
+def cacla_weight(advantage: float) -> float:
+    """
+    The CACLA rule on one sample: 1 where delta > 0 (one step toward A, whatever delta's size), else 0.
+
+    The compiled step (:mod:`sb3_tocla.common.fused_step`) runs this function, compiled.
+
+    :param advantage: delta
+    :return: the sample's weight
+    """
+    return 1.0 if advantage > 0.0 else 0.0
+
+
 def cacla_weights(advantages: np.ndarray) -> np.ndarray:
     """
-    Weights of the CACLA rule: 1 where delta > 0, else 0.
+    Weights of the CACLA rule (:func:`cacla_weight`) on several samples.
 
     :param advantages: delta per sample
     :return: one weight per sample
     """
-    return (advantages > 0.0).astype(np.float64)
+    return np.array([cacla_weight(delta) for delta in advantages.tolist()], dtype=np.float64)
 
 
 def variance_scaled_repeats(advantages: np.ndarray, variance: float, beta: float = 0.001) -> tuple[np.ndarray, float]:

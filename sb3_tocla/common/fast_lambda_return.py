@@ -20,11 +20,10 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from sb3_tocla.common.jit import JIT
 from sb3_tocla.common.lambda_return import KBoundedLambdaReturn
 
 __all__ = ["KBoundedState", "kbounded_step", "one_step_target"]
-
-_JIT = dict(cache=True, fastmath=False, error_model="numpy", nogil=True)
 
 
 @dataclass
@@ -75,7 +74,7 @@ class KBoundedState:
         estimator._oldest = oldest
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def one_step_target(reward, next_value, terminated, gamma):  # pragma: no cover - compiled
     """OneStepReturn's target: R + gamma V(S'), with V(S') = 0 when terminated."""
     if terminated:
@@ -83,7 +82,7 @@ def one_step_target(reward, next_value, terminated, gamma):  # pragma: no cover 
     return reward + gamma * next_value
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def _flush(front_b, front_a, back, sizes, decay, last_value, indices, targets, n_ready):  # pragma: no cover - compiled
     """KBoundedLambdaReturn._flush: the targets of every queued state, oldest first, after ``n_ready`` others."""
     n_front, n_back, oldest = sizes[0], sizes[1], sizes[2]
@@ -102,7 +101,7 @@ def _flush(front_b, front_a, back, sizes, decay, last_value, indices, targets, n
     return total
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def kbounded_step(
     front_b, front_a, back, maps, sizes, reward, next_value, terminated, truncated, decay, value_weight, horizon,
     indices, targets,

@@ -26,13 +26,9 @@ import numpy as np
 import torch as th
 from torch import nn
 
-__all__ = ["ACTIVATIONS", "FastMLP", "unsupported_reason"]
+from sb3_tocla.common.jit import JIT_FASTMATH, all_finite
 
-# Reassociation lets the compiler vectorise the dot products; no "nnan"/"ninf", so that NaN and
-# infinite values still propagate to the divergence checks.
-_FASTMATH = {"reassoc", "contract", "nsz"}
-# error_model="numpy": no zero-division check, which would stop the vectorisation
-_JIT = dict(cache=True, fastmath=_FASTMATH, error_model="numpy", nogil=True)
+__all__ = ["ACTIVATIONS", "FastMLP", "unsupported_reason"]
 
 #: activation classes the kernels implement, and their codes
 ACTIVATIONS: dict[type[nn.Module], int] = {nn.ReLU: 0, nn.Tanh: 1}
@@ -41,16 +37,7 @@ _LINEAR, _TANH_BOX = 0, 1
 _NO_ROWS = np.zeros(0, dtype=np.int64)
 
 
-@numba.njit(cache=True, error_model="numpy", nogil=True)
-def _all_finite(a):  # pragma: no cover - compiled
-    # no fast-math here: under it the compiler may fold the test away
-    for value in a.ravel():  # noqa: SIM110 (compiled: a plain loop)
-        if not np.isfinite(value):
-            return False
-    return True
-
-
-@numba.njit(inline="always", **_JIT)
+@numba.njit(inline="always", **JIT_FASTMATH)
 def _activate(z, hidden, activation):  # pragma: no cover - compiled
     if hidden:
         if activation == 1:
@@ -60,7 +47,7 @@ def _activate(z, hidden, activation):  # pragma: no cover - compiled
     return z
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT_FASTMATH)
 def _forward(weights, biases, x, scale, offset, outs, activation):  # pragma: no cover - compiled
     """Fill ``outs`` with the scaled input and the output of every layer (the last one is linear)."""
     n_layers = len(weights)
@@ -93,7 +80,7 @@ def _forward(weights, biases, x, scale, offset, outs, activation):  # pragma: no
                     out[b + 1, i] = _activate(s1 + bias[i], hidden, activation)
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT_FASTMATH)
 def _predict(weights, biases, x, scale, offset, outs, activation, output, low, half_range):  # pragma: no cover - compiled
     """The network's output after the output transform, and whether it is all finite."""
     _forward(weights, biases, x, scale, offset, outs, activation)
@@ -105,10 +92,10 @@ def _predict(weights, biases, x, scale, offset, outs, activation, output, low, h
             if output == 1:
                 y = low[k] + (np.tanh(y) + np.float32(1.0)) * half_range[k]
             result[b, k] = y
-    return result, _all_finite(result)
+    return result, all_finite(result)
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT_FASTMATH)
 def _gather(source, rows, target):  # pragma: no cover - compiled
     """Copy some rows of every layer's output into a smaller batch."""
     for layer in range(len(source)):
@@ -121,7 +108,7 @@ def _gather(source, rows, target):  # pragma: no cover - compiled
                 dst[r, j] = src[row, j]
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT_FASTMATH)
 def _adam_constants(steps, lr, beta1, beta2, eps):  # pragma: no cover - compiled
     # torch.optim.Adam (single tensor, not capturable): the step's scalars in float64, then float32
     for k in range(len(steps)):
@@ -132,7 +119,7 @@ def _adam_constants(steps, lr, beta1, beta2, eps):  # pragma: no cover - compile
     return step_size, inv_bias_correction2_sqrt, np.float32(1.0 - beta1), np.float32(beta2), np.float32(1.0 - beta2)
 
 
-@numba.njit(inline="always", **_JIT)
+@numba.njit(inline="always", **JIT_FASTMATH)
 def _adam(p, m, v, g, constants):  # pragma: no cover - compiled
     """One element of torch.optim.Adam's step: the new parameter and moments."""
     one_minus_beta1, beta2, one_minus_beta2, step_size, inv_bc2_sqrt, eps = constants
@@ -141,7 +128,7 @@ def _adam(p, m, v, g, constants):  # pragma: no cover - compiled
     return p - step_size * (m / (np.sqrt(v) * inv_bc2_sqrt + eps)), m, v
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT_FASTMATH)
 def _backward_adam(
     weights, biases, exp_avgs_w, exp_avg_sqs_w, exp_avgs_b, exp_avg_sqs_b, steps, outs, grad_out, activation,
     lr, beta1, beta2, eps,
@@ -210,7 +197,7 @@ def _backward_adam(
             grad_top = grad_in
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT_FASTMATH)
 def _train_value(
     weights, biases, exp_avgs_w, exp_avg_sqs_w, exp_avgs_b, exp_avg_sqs_b, steps, source, rows, outs, targets,
     activation, lr, beta1, beta2, eps,
@@ -226,7 +213,7 @@ def _train_value(
     grad = np.empty((batch, 1), dtype=np.float32)
     for b in range(batch):
         grad[b, 0] = (values[b] - np.float32(targets[b])) / np.float32(batch)
-    if _all_finite(grad):
+    if all_finite(grad):
         _backward_adam(
             weights, biases, exp_avgs_w, exp_avg_sqs_w, exp_avgs_b, exp_avg_sqs_b, steps, outs, grad, activation,
             lr, beta1, beta2, eps,
@@ -234,7 +221,7 @@ def _train_value(
     return values
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT_FASTMATH)
 def _train_mean(
     weights, biases, exp_avgs_w, exp_avg_sqs_w, exp_avgs_b, exp_avg_sqs_b, steps, source, rows, outs, actions,
     sample_weights, denominator, low, half_range, activation, lr, beta1, beta2, eps,
@@ -259,7 +246,7 @@ def _train_mean(
             grad[b, k] = w * diff * half_range[k] * (np.float32(1.0) - t * t)
         loss += sample_weights[b] * 0.5 * sq
     loss /= denominator
-    if _all_finite(np.array([loss])):
+    if all_finite(np.array([loss])):
         _backward_adam(
             weights, biases, exp_avgs_w, exp_avg_sqs_w, exp_avgs_b, exp_avg_sqs_b, steps, outs, grad, activation,
             lr, beta1, beta2, eps,

@@ -32,14 +32,12 @@ import numba
 import numpy as np
 from torch import nn
 
+from sb3_tocla.common.jit import JIT, all_finite
 from sb3_tocla.common.normalization import CLIP, EPSILON
 from sb3_tocla.common.simd import fma32, vabs_sum, vdot, vtrace
 
 __all__ = ["RECIPE_ACTIVATIONS"]
 
-# no fast-math: equality with torch matters more than vectorised reductions (the kernels sum in
-# several lanes by hand instead); error_model="numpy": x / 0 is inf or NaN, as in torch
-_JIT = dict(cache=True, fastmath=False, error_model="numpy", nogil=True)
 
 #: activation classes the kernels implement, and their codes
 RECIPE_ACTIVATIONS: dict[type[nn.Module], int] = {nn.ReLU: 0, nn.Tanh: 1, nn.LeakyReLU: 2}
@@ -52,7 +50,7 @@ _LOG_SQRT_2PI = float(np.log(np.sqrt(2.0 * np.pi)))
 _ENTROPY_CONSTANT = 0.5 + 0.5 * float(np.log(2.0 * np.pi))
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def _features(obs, mode, scale, offset, mean, var, out):  # pragma: no cover - compiled
     """The policy's ``scale_observation``: x * scale + offset in float32, or the running statistics' clipped z-score."""
     clip = CLIP
@@ -69,7 +67,7 @@ def _features(obs, mode, scale, offset, mean, var, out):  # pragma: no cover - c
                 out[s, j] = np.float32(obs[s, j]) * scale[j] + offset[j]
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def _activate(x, activation, slope):  # pragma: no cover - compiled
     if activation == 1:
         return np.tanh(x)
@@ -78,7 +76,7 @@ def _activate(x, activation, slope):  # pragma: no cover - compiled
     return np.float32(0.0) if x < 0.0 else x  # as torch's ReLU: NaN stays NaN
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def _linear(w, b, x, out, n):  # pragma: no cover - compiled
     n_out, n_in = w.shape
     for s in range(n):
@@ -86,7 +84,7 @@ def _linear(w, b, x, out, n):  # pragma: no cover - compiled
             out[s, i] = vdot(w[i], x[s], n_in) + b[i]
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def _forward(ws, bs, layer_norm, eps, activation, slope, acts, pres, xhats, stats, n):  # pragma: no cover - compiled
     """
     Fill ``acts`` (``acts[0]``, the features, given) with every layer's output; ``pres`` with the hidden
@@ -124,7 +122,7 @@ def _forward(ws, bs, layer_norm, eps, activation, slope, acts, pres, xhats, stat
     _linear(ws[n_layers - 1], bs[n_layers - 1], acts[n_layers - 1], acts[n_layers], n)
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def _propagate(w, g, dh, n, accumulate):  # pragma: no cover - compiled
     """dh (+)= g @ w: the gradient of a layer's input from its output's (axpy rows, fused multiply-adds)."""
     n_out, n_in = w.shape
@@ -138,7 +136,7 @@ def _propagate(w, g, dh, n, accumulate):  # pragma: no cover - compiled
                 dh[s, j] = fma32(gi, w[i, j], dh[s, j])
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def _grad_row(g, h, n, i, row, n_in):  # pragma: no cover - compiled
     """Row i of the weight gradient g^T h over n samples, into row[0]."""
     gi = g[0, i]
@@ -150,7 +148,7 @@ def _grad_row(g, h, n, i, row, n_in):  # pragma: no cover - compiled
             row[0, j] = fma32(gi, h[s, j], row[0, j])
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def _bias_grad(g, n, i):  # pragma: no cover - compiled
     total = g[0, i]
     for s in range(1, n):
@@ -158,7 +156,7 @@ def _bias_grad(g, n, i):  # pragma: no cover - compiled
     return total
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def _layer_l1(w, g, h, n, mode, ew, eb, decay, row):  # pragma: no cover - compiled
     """
     The L1 norms of one linear layer's weight and bias traces (mode ``_TRACE``: e <- decay e + grad first)
@@ -185,7 +183,7 @@ def _layer_l1(w, g, h, n, mode, ew, eb, decay, row):  # pragma: no cover - compi
     return np.float32(l1_w), np.float32(l1_b)
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def _layer_step(w, b, g, h, n, mode, ew, eb, alpha, row):  # pragma: no cover - compiled
     """theta <- theta + alpha e (ObGD's ``p.add_(trace, alpha=...)``, one rounding) for one linear layer."""
     n_out, n_in = w.shape
@@ -206,7 +204,7 @@ def _layer_step(w, b, g, h, n, mode, ew, eb, alpha, row):  # pragma: no cover - 
             b[i] = fma32(_bias_grad(g, n, i), alpha, b[i])
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def _backward(
     ws, layer_norm, activation, slope, acts, pres, xhats, stats, gs, dh, n, mode, ews, ebs, decay, l1s,
     has_head, head_w, head_g, dh_head,
@@ -268,7 +266,7 @@ def _backward(
                     below[s, j] = dh[s, j]
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def _network_step(ws, bs, gs, acts, n, mode, ews, ebs, alpha, row, has_head, head):  # pragma: no cover - compiled
     n_layers = len(ws)
     for layer in range(n_layers):
@@ -278,14 +276,14 @@ def _network_step(ws, bs, gs, acts, n, mode, ews, ebs, alpha, row, has_head, hea
         _layer_step(head_w, head_b, head_g, acts[n_layers - 1], n, mode, head_ew, head_eb, alpha, row)
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def _step_size(lr, kappa, error, trace_l1):  # pragma: no cover - compiled
     # step_bounds.obgd_step_size
     bound = lr * kappa * max(abs(error), 1.0) * trace_l1
     return lr / bound if bound > 1.0 else lr
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def _error_scale(errors, n):  # pragma: no cover - compiled
     """max_i |errors_i| (NaN if one is NaN, as numpy's)."""
     scale = 0.0
@@ -298,7 +296,7 @@ def _error_scale(errors, n):  # pragma: no cover - compiled
     return scale
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def _sum_l1(l1s, count):  # pragma: no cover - compiled
     # ObGD: sum(t.abs().sum() for t in traces), float32 tensors added in parameter order
     total = l1s[0]
@@ -307,18 +305,18 @@ def _sum_l1(l1s, count):  # pragma: no cover - compiled
     return np.float64(total)
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def _softplus(x):  # pragma: no cover - compiled
     return x if x > 20.0 else np.log1p(np.exp(x))
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def _box(z, squash, low, half_range):  # pragma: no cover - compiled
     u = np.tanh(z) if squash else z
     return low + (u + np.float32(1.0)) * half_range
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def _box_grad(g, z, squash, half_range):  # pragma: no cover - compiled
     # d y / d z from d y / d mu, as autograd: (g * half_range) * (1 - tanh(z)^2)
     g = g * half_range
@@ -328,15 +326,7 @@ def _box_grad(g, z, squash, half_range):  # pragma: no cover - compiled
     return g
 
 
-@numba.njit(**_JIT)
-def _all_finite(a):  # pragma: no cover - compiled
-    for value in a.ravel():  # noqa: SIM110 (compiled: a plain loop)
-        if not np.isfinite(value):
-            return False
-    return True
-
-
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def _means(obs, b):  # pragma: no cover - compiled
     """mu(S) (and sigma(S) with the head), and whether they are all finite."""
     norm_mode, scale, offset, obs_mean, obs_var, ws = b.norm_mode, b.scale, b.offset, b.obs_mean, b.obs_var, b.ws
@@ -352,18 +342,18 @@ def _means(obs, b):  # pragma: no cover - compiled
     for s in range(n):
         for k in range(n_act):
             means[s, k] = _box(z[s, k], squash, low[k], half_range[k])
-    finite = _all_finite(means)
+    finite = all_finite(means)
     stds = np.empty((n if has_head else 0, n_act), dtype=np.float32)
     if has_head:
         _linear(head_w, head_b, acts[len(ws) - 1], head_z, n)
         for s in range(n):
             for k in range(n_act):
                 stds[s, k] = _softplus(head_z[s, k]) * half_range[k]
-        finite = finite and _all_finite(stds)
+        finite = finite and all_finite(stds)
     return means, stds, finite
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def _values(obs, b):  # pragma: no cover - compiled
     """V(S) in float64, and whether it is all finite."""
     norm_mode, scale, offset, obs_mean, obs_var, ws = b.norm_mode, b.scale, b.offset, b.obs_mean, b.obs_var, b.ws
@@ -376,10 +366,10 @@ def _values(obs, b):  # pragma: no cover - compiled
     values = np.empty(n, dtype=np.float64)
     for s in range(n):
         values[s] = z[s, 0]
-    return values, _all_finite(values)
+    return values, all_finite(values)
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def _critic_step(obs, targets, decay, lr, kappa, b):  # pragma: no cover - compiled
     """ObGDLearner.critic_step: V(S) before the step, and what happened (``_NO_STEP``, ``_STEPPED``, ...)."""
     ws, bs, layer_norm, activation, slope, acts, pres = b.ws, b.bs, b.layer_norm, b.activation, b.slope, b.acts, b.pres
@@ -412,7 +402,7 @@ def _critic_step(obs, targets, decay, lr, kappa, b):  # pragma: no cover - compi
     return values, _STEPPED
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def _actor_step(obs, actions, weights, denominator, lr, kappa, b):  # pragma: no cover - compiled
     """ObGDLearner.actor_step (y = u . mu(S), delta = w ||A - mu(S)||): the loss before the step, and what happened."""
     norm_mode, scale, offset, obs_mean, obs_var, ws = b.norm_mode, b.scale, b.offset, b.obs_mean, b.obs_var, b.ws
@@ -473,7 +463,7 @@ def _actor_step(obs, actions, weights, denominator, lr, kappa, b):  # pragma: no
     return loss, _STEPPED
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def _score_step(
     obs, actions, advantages, scheduled_stds, entropy_coef, denominator, decay, lr, kappa, b
 ):  # pragma: no cover - compiled

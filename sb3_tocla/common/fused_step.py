@@ -31,19 +31,24 @@ import numpy as np
 from numba.core import types
 from numba.experimental import structref
 
+from sb3_tocla.common.actor_rules import cacla_weight
 from sb3_tocla.common.compiled_obgd import CompiledObGDLearner
 from sb3_tocla.common.fast_lambda_return import KBoundedState, kbounded_step, one_step_target
 from sb3_tocla.common.fast_recipe import _INVALID_NORMAL, _actor_step, _critic_step, _means, _score_step, _values
+from sb3_tocla.common.jit import JIT
 from sb3_tocla.common.lambda_return import KBoundedLambdaReturn, OneStepReturn
 from sb3_tocla.common.normalization import _merge_one, _scale_one
 from sb3_tocla.common.step_state import StepState, check_finite
 
 __all__ = ["FusedStep", "fused_unsupported_reason"]
 
-_JIT = dict(cache=True, fastmath=False, error_model="numpy", nogil=True)
 
-#: actor rules: the CACLA rule (a step toward A where delta > 0), the policy-gradient score step
-RULES = {"cacla": 0, "score": 1}
+#: the actor rules (an algorithm's ``_actor_rule_kind``): the CACLA rule (a step toward A where
+#: delta > 0, actor_rules.cacla_weight), the policy-gradient score step
+CACLA, SCORE = 0, 1
+RULES = {"cacla": CACLA, "score": SCORE}
+# the CACLA rule of the Python step, compiled
+_cacla_weight = numba.njit(**JIT)(cacla_weight)
 # what learn() reports
 OK, VALUE_NOT_FINITE, CRITIC_NOT_FINITE, ACTOR_NOT_FINITE, INVALID_NORMAL = 0, 1, 2, 3, 4
 # the slots of the statistics array: TrainStats' sums, then its update counters
@@ -52,7 +57,7 @@ CRITIC_LOSS, TD_ERROR, POSITIVE, SAMPLES, ACTOR_LOSS, ACTOR_STEPS = range(len(ST
 N_UPDATES, N_ACTOR_UPDATES = len(STATS), len(STATS) + 1
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def _act(obs, noise, sigma, sampled, low, high, actor):  # pragma: no cover - compiled
     """A = clip(mu(S) + s noise) with s the learned sigma(S) or the scheduled one; the mean of s, finite."""
     means, stds, finite = _means(obs, actor)
@@ -73,7 +78,7 @@ def _act(obs, noise, sigma, sampled, low, high, actor):  # pragma: no cover - co
     return actions, learned, finite, std_sum / n_act, means
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def _learn(
     obs, action, reward, new_obs, next_obs, terminated, truncated, sigma, critic_lr, critic_kappa, actor_lr, actor_kappa, b
 ):  # fmt: skip  # pragma: no cover - compiled
@@ -127,8 +132,9 @@ def _learn(
         critic_loss = 0.5 * (advantage * advantage) / 1
         if not np.isfinite(critic_loss):
             return CRITIC_NOT_FINITE, critic_loss
-        if rule == 0:
-            if advantage > 0.0:
+        if rule == CACLA:
+            weights[0] = _cacla_weight(advantage)
+            if weights[0] != 0.0:
                 loss, _ = _actor_step(s_obs, s_action, weights, 1.0, actor_lr, actor_kappa, actor)
                 if not np.isfinite(loss):
                     return ACTOR_NOT_FINITE, loss
@@ -279,7 +285,7 @@ class FusedStep:
         if traced:
             for network in (learner._actor, learner._critic):
                 learner._commit(network, network.traces()[1], 1)
-        self._actor = learner._bundle(learner._actor, 1, traced and self._rule == RULES["score"])[0]
+        self._actor = learner._bundle(learner._actor, 1, traced and self._rule == SCORE)[0]
         self._actor_plain = learner._bundle(learner._actor, 1)[0]
         self._critic = learner._bundle(learner._critic, 1, traced)[0]
         policy = learner.policy

@@ -17,6 +17,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from sb3_tocla.common.jit import JIT
+
 __all__ = ["CLIP", "EPSILON", "ReturnScaler", "RunningMoments"]
 
 #: VecNormalize's defaults: the variance's epsilon, and the clip of normalised observations and rewards
@@ -127,10 +129,9 @@ class ReturnScaler:
 
 
 # numpy's operations, in numpy's order: for one sample batch_mean = x, batch_var = 0, batch_count = 1
-_JIT = dict(cache=True, fastmath=False, error_model="numpy", nogil=True)
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def _merge_one(mean, var, count, x):  # pragma: no cover - compiled
     """RunningMoments.update on a batch of one sample x (flat views of the arrays)."""
     n = count[0]
@@ -143,7 +144,7 @@ def _merge_one(mean, var, count, x):  # pragma: no cover - compiled
     count[0] = total
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def _scale_one(returns, mean, var, count, reward, done, gamma, out):  # pragma: no cover - compiled
     """ReturnScaler.scale for one env: z <- gamma z + r, the moments take z, r / sqrt(var + eps) clipped."""
     returns[0] = returns[0] * gamma + reward
