@@ -2,15 +2,43 @@
 
 from __future__ import annotations
 
+import hashlib
+import os
+import shutil
 import signal
+from pathlib import Path
 
-import gymnasium as gym
-import numpy as np
-import pytest
-import torch as th
-from gymnasium import spaces
 
-from sb3_tocla import AC, CACLA, FAC, TOCLA
+def _numba_cache_by_sources() -> None:
+    """
+    Keep the tests' numba cache in a folder named after the sources of ``sb3_tocla/common``.
+
+    numba's cache sees a change of a kernel's own file only, not of a file it calls (the compiled
+    step calls the recipe's kernels): a cache named after all the sources is never stale. Set
+    before numba is imported; the subprocesses the tests start inherit it. A ``NUMBA_CACHE_DIR``
+    of one's own is left alone.
+    """
+    if "NUMBA_CACHE_DIR" in os.environ:
+        return
+    root = Path(__file__).resolve().parents[1]
+    sources = sorted((root / "sb3_tocla" / "common").glob("*.py"))
+    digest = hashlib.sha256(b"".join(path.read_bytes() for path in sources)).hexdigest()[:12]
+    caches = root / ".numba_cache"
+    for old in caches.glob("*"):  # the caches of other sources
+        if old.name != digest:
+            shutil.rmtree(old, ignore_errors=True)
+    os.environ["NUMBA_CACHE_DIR"] = str(caches / digest)
+
+
+_numba_cache_by_sources()
+
+import gymnasium as gym  # noqa: E402 (after the cache is chosen)
+import numpy as np  # noqa: E402 (after the cache is chosen)
+import pytest  # noqa: E402 (after the cache is chosen)
+import torch as th  # noqa: E402 (after the cache is chosen)
+from gymnasium import spaces  # noqa: E402 (after the cache is chosen)
+
+from sb3_tocla import AC, CACLA, FAC, TOCLA  # noqa: E402 (after the cache is chosen)
 
 ALGOS = [AC, CACLA, FAC, TOCLA]
 SMALL_NET = dict(net_arch=[32, 32])

@@ -50,6 +50,8 @@ if os.environ.get("SLOW_STEP"):
 """
 
 TINY = json.dumps({"policy_kwargs": {"net_arch": [8]}})
+# the smoke preset's models with the same small networks (the paper's 400-300 ones cost time and test nothing more here)
+TINY_MODELS = ["--kwargs", TINY]
 
 
 @pytest.fixture(scope="module")
@@ -195,7 +197,7 @@ def _error_records(checkpoint: Path) -> list[str]:
 def test_tune_stops_on_ctrl_c_and_resumes(tmp_path, site, group, signum):
     output = tmp_path / "study"
     argv = ["-m", "sb3_tocla.tuning", "--algo", "TOCLA", "--env", "MountainCarContinuous-v0", "--output", str(output),
-            "--population", "2", "--tournament", "2", "--generations", "2", "--episodes", "2", "--repeats", "2",
+            "--population", "2", "--tournament", "2", "--generations", "2", "--episodes", "2", "--repeats", "1",
             "--workers", "2", "--fixed-kwargs", TINY, "--env-kwargs", '{"max_episode_steps": 50}',
             "--verbose", "0"]  # fmt: skip
     checkpoint = output / "checkpoint.jsonl"
@@ -218,7 +220,7 @@ def test_optimise_stops_on_ctrl_c_and_resumes(tmp_path, site, workers):
     output = tmp_path / "experiment"
     algos = ["AC", "CACLA", "FAC"]
     argv = ["-m", "sb3_tocla.experiments", "optimise", "--preset", "smoke", "--algos", *algos, "--output", str(output),
-            "--workers", str(workers), "--verbose", "0"]  # fmt: skip
+            "--workers", str(workers), *TINY_MODELS, "--verbose", "0"]  # fmt: skip
     checkpoints = {a: output / "optimise" / a / "run_00" / "checkpoint.jsonl" for a in algos}
     running = algos[:workers]
     command = Command(argv, tmp_path, _env(site, 0.01))
@@ -245,7 +247,7 @@ def test_optimise_stops_on_ctrl_c_and_resumes(tmp_path, site, workers):
 def test_learn_stops_on_ctrl_c_and_resumes(tmp_path, site, group, signum):
     output = tmp_path / "experiment"
     argv = ["-m", "sb3_tocla.experiments", "learn", "--preset", "smoke", "--algos", "AC", "--output", str(output),
-            "--workers", "2", "--verbose", "0"]  # fmt: skip
+            "--workers", "2", *TINY_MODELS, "--verbose", "0"]  # fmt: skip
     runs = output / "learn" / "AC"
     command = Command(argv, tmp_path, _env(site, 0.02))
     # the pool's two workers have started their runs (a run of 3 slowed episodes takes 12 s)

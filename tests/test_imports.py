@@ -6,6 +6,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("sb3_tocla", "gega")
 
+
 #: the circles still to be broken (each as its sorted modules): the compiled step reads the model it
 #: steps (issue 27: an explicit state object). A new circle fails the test; a broken one must go from here.
 def module_name(path: Path) -> str:
