@@ -24,7 +24,7 @@ from sb3_tocla.version import __version__
 from sb3_tocla.zoo import ALGORITHMS, _train_args, comparison, hyperparams_file, layout, main, register, runner, sample_params
 from sb3_tocla.zoo import suite as suite_tasks
 from sb3_tocla.zoo.curves import RunCurve, merge_episodes, return_at, solve_step, training_curve
-from sb3_tocla.zoo.suite import LONG_RUNS, SUITE, eval_freq, run_steps
+from sb3_tocla.zoo.suite import LONG_RUNS, REFERENCE_TERMS, SUITE, eval_freq, run_steps
 
 ENV = "MountainCarContinuous-v0"
 # keys of a Zoo hyper-parameter entry that the Zoo itself reads, not the algorithm's constructor
@@ -48,7 +48,7 @@ def test_register_adds_our_algorithms_and_samplers():
 def test_hyperparameter_files_name_constructor_arguments(algo):
     entries = yaml.safe_load(hyperparams_file(algo).read_text())
     paper_four = algo != "stream_ac"
-    assert set(SUITE) | ({ENV} if paper_four else set()) == set(entries)
+    assert set(SUITE) | ({ENV} if paper_four else set(REFERENCE_TERMS)) == set(entries)
     parameters = inspect.signature(ALGORITHMS[algo].__init__).parameters
     for env_id, entry in entries.items():
         unknown = set(entry) - ZOO_KEYS - set(parameters)
@@ -68,6 +68,12 @@ def test_hyperparameter_files_name_constructor_arguments(algo):
         # the paper's settings on the suite, for the "before" rows: the class defaults, the suite's steps
         paper = yaml.safe_load((hyperparams_file(algo).parent / "paper" / f"{algo}.yml").read_text())
         assert paper == {env_id: {"n_timesteps": run_steps(env_id), "policy": "MlpPolicy"} for env_id in SUITE}
+    else:
+        # stream AC(lambda)'s own terms: the v4 tasks, the steps of its script, the suite's setting
+        for env_id, steps in REFERENCE_TERMS.items():
+            entry = dict(entries[env_id])
+            assert entry.pop("n_timesteps") == steps
+            assert entry == {"policy": "MlpPolicy", "env_wrapper": ["sb3_contrib.common.wrappers.TimeFeatureWrapper"]}
 
 
 def test_the_suite_of_tasks():

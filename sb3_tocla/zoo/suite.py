@@ -17,6 +17,7 @@ __all__ = [
     "PUBLISHED",
     "RANDOM_SCORES",
     "REFERENCE_SCORES",
+    "REFERENCE_TERMS",
     "SOLVED",
     "STREAM_AC_REFERENCE",
     "SUITE",
@@ -125,6 +126,11 @@ PUBLISHED: MappingProxyType = MappingProxyType(
 
 #: stream AC(lambda)'s reference figures (the figure in its reference code's README; steps and runs not stated)
 STREAM_AC_REFERENCE = MappingProxyType({"Hopper-v5": (2173.0, "Hopper-v4"), "Walker2d-v5": (4335.0, "Walker2d-v4")})
+
+#: stream AC(lambda)'s own terms (docs/benchmark.md, "On stream AC(lambda)'s terms"): the tasks of its
+#: reference figures, in the version its reference code pins (gymnasium 0.29), and the steps its
+#: continuous-control script runs by default; StreamAC's hyper-parameter file has an entry for each
+REFERENCE_TERMS = MappingProxyType({"Hopper-v4": 2_000_000, "Walker2d-v4": 2_000_000})
 
 #: the mean return of uniformly random actions over 100 episodes (``benchmarks/random_scores.py``):
 #: a normalised score of 0

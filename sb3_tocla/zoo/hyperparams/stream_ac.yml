@@ -51,3 +51,16 @@ Ant-v5:
   policy: 'MlpPolicy'
   env_wrapper:
     - sb3_contrib.common.wrappers.TimeFeatureWrapper
+
+# stream AC(lambda)'s own terms (sb3_tocla.zoo.suite.REFERENCE_TERMS): the v4 tasks of its reference
+# figures, the 2 million steps of its script
+Hopper-v4:
+  n_timesteps: !!float 2e6
+  policy: 'MlpPolicy'
+  env_wrapper:
+    - sb3_contrib.common.wrappers.TimeFeatureWrapper
+Walker2d-v4:
+  n_timesteps: !!float 2e6
+  policy: 'MlpPolicy'
+  env_wrapper:
+    - sb3_contrib.common.wrappers.TimeFeatureWrapper
