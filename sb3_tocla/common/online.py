@@ -10,7 +10,6 @@ and the weights of its actor steps (:meth:`OnlineActorCritic._actor_rule`).
 
 from __future__ import annotations
 
-import math
 from collections import deque
 from typing import Any, ClassVar, TypeVar
 
@@ -30,11 +29,13 @@ from sb3_tocla.common.checks import (
 )
 from sb3_tocla.common.learner_choice import make_learner
 from sb3_tocla.common.learners import DivergenceError, Learner, ObGDLearner, flush_denormals
+from sb3_tocla.common.live import LiveSession
 from sb3_tocla.common.normalization import ReturnScaler
 from sb3_tocla.common.policies import MAX_SCALED_BOUND, OnlineActorCriticPolicy
 from sb3_tocla.common.python_step import PythonStep
 from sb3_tocla.common.recipes import recipe_settings
 from sb3_tocla.common.saving import Saving
+from sb3_tocla.common.step_shell import StepShell
 from sb3_tocla.common.step_state import ReturnEstimator, StepState, refuse_env_output
 from sb3_tocla.common.train_log import TrainLogging, TrainStats
 
@@ -43,7 +44,7 @@ __all__ = ["DivergenceError", "OnlineActorCritic", "ReturnEstimator", "flush_den
 SelfOnlineActorCritic = TypeVar("SelfOnlineActorCritic", bound="OnlineActorCritic")
 
 
-class OnlineActorCritic(AlgorithmDefinition, TrainLogging, Saving):
+class OnlineActorCritic(AlgorithmDefinition, StepShell, TrainLogging, Saving):
     """
     Base class of the online actor-critic algorithms, with no rollout or replay buffer.
 
@@ -181,6 +182,7 @@ class OnlineActorCritic(AlgorithmDefinition, TrainLogging, Saving):
         self._step_state: StepState | None = None  # what the engine works on, made by learn()
         # the engine of the step's computing during a learn(): PythonStep, or the compiled FusedStep where it applies
         self._engine: Any = None
+        self._live_session: LiveSession | None = None  # the open live session, if any (live())
         # saved with the model, so that load() can refuse another algorithm's file
         self._algorithm_name = type(self).__name__
 
@@ -337,6 +339,8 @@ class OnlineActorCritic(AlgorithmDefinition, TrainLogging, Saving):
         :param progress_bar: display a progress bar using tqdm and rich
         :return: the trained model
         """
+        if self._live_session is not None:
+            raise RuntimeError(f"{type(self).__name__} has a live session open: close it before learn()")
         total_timesteps, callback = self._setup_learn(
             total_timesteps, callback, reset_num_timesteps, tb_log_name or type(self).__name__, progress_bar
         )
@@ -356,94 +360,39 @@ class OnlineActorCritic(AlgorithmDefinition, TrainLogging, Saving):
         callback.on_training_end()
         return self
 
+    def live(
+        self,
+        total_timesteps: int | None = None,
+        callback: MaybeCallback = None,
+        log_interval: int | None = 4,
+        tb_log_name: str = "",
+        reset_num_timesteps: bool = True,
+    ) -> LiveSession:
+        """
+        A live session: learning inside a loop the caller owns, by ``act()`` and ``observe()`` calls
+        (:class:`~sb3_tocla.common.live.LiveSession`, docs/live.md), with the same numbers as ``learn()``.
+
+        :param total_timesteps: the steps the session plans, for the learning-rate schedules (None: no end)
+        :param callback: callback(s) called at every step (a False stops the session)
+        :param log_interval: dump the logs every ``log_interval`` finished episodes (None: never)
+        :param tb_log_name: the name of the run for tensorboard (default: the algorithm's name)
+        :param reset_num_timesteps: start the step counter anew (False: go on from the last learn() or session)
+        :return: the session (a context manager, which closes it)
+        """
+        return LiveSession(self, total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps)
+
     def _online_step(self, callback: BaseCallback, log_interval: int | None) -> bool:
         """
         One environment step of every env, and the updates it makes ready. False: stop training.
 
         The step's computing is the engine's (:class:`~sb3_tocla.common.python_step.PythonStep`, or
         the compiled :class:`~sb3_tocla.common.fused_step.FusedStep` where it applies): its ``act``
-        before the env's step, its ``learn`` after it; the rest is the same for both.
+        before the env's step (:meth:`_act_step`), its ``learn`` after it (:meth:`_learn_step`); a
+        live session (:mod:`sb3_tocla.common.live`) calls the same two halves around the user's own step.
         """
-        assert self.env is not None and self.exploration_stds is not None and self._engine is not None
-        engine, n_envs = self._engine, self.n_envs
-        self._update_current_progress_remaining(self.num_timesteps, self._total_timesteps)
-        if self._scheduled_learning_rates:
-            self._set_learning_rates()
-
+        assert self.env is not None
         obs = self._last_obs
         assert isinstance(obs, np.ndarray)
-        actions, learned_actions = engine.act(obs, self.num_timesteps + n_envs)
-        new_obs, rewards, dones, infos = self.env.step(actions.reshape((n_envs, *self.action_space.shape)))
-        self.num_timesteps += n_envs
-        reward_list = rewards.tolist()
-        # one sum each (a sum of finite values may overflow: the slow check then finds nothing)
-        if not (math.isfinite(sum(reward_list)) and math.isfinite(new_obs.sum())):
-            refuse_env_output(self.env, new_obs, rewards, self.num_timesteps)
-        self._update_info_buffer(infos, dones)
-
-        # Bootstrap value of S_{t+1}: 0 if terminated, V(S_{t+1}) otherwise, also at a time-limit
-        # truncation, where the VecEnv has already reset and S_{t+1} is the terminal observation
-        # (with bootstrap_time_limits=False a truncation counts as a termination).
-        done_list = dones.tolist()
-        terminated = list(done_list)
-        next_obs = new_obs
-        if True in done_list and self.bootstrap_time_limits:
-            for i in range(n_envs):
-                if done_list[i] and infos[i].get("TimeLimit.truncated", False):
-                    if next_obs is new_obs:
-                        next_obs = new_obs.copy()
-                    terminated[i] = False
-                    next_obs[i] = infos[i]["terminal_observation"]
-                    if not np.isfinite(next_obs[i]).all():
-                        refuse_env_output(self.env, next_obs, rewards, self.num_timesteps, "terminal observation")
-        truncated = [done_list[i] and not terminated[i] for i in range(n_envs)]
-        engine.learn(obs, learned_actions, rewards, reward_list, new_obs, next_obs, terminated, truncated, self.num_timesteps)
-
-        self._end_step(done_list, log_interval)
-        return self._finish_step(new_obs, dones, callback, locals())
-
-    def _end_step(self, done_list: list[bool], log_interval: int | None) -> None:
-        """
-        A step's episode ends (the algorithm's hook, the learner's traces, sigma's episode decay, the
-        logs), sigma's step decay and the learned sigma's statistics.
-
-        :param done_list: whether each env's episode ended
-        :param log_interval: dump the logs every ``log_interval`` finished episodes (None: never)
-        """
-        learner, engine, stds = self._learner, self._engine, self.exploration_stds
-        assert learner is not None and engine is not None and stds is not None
-        per_step = self.exploration_decay_per == "step"
-        any_done = True in done_list
-        if any_done:
-            for i, done in enumerate(done_list):
-                if done:
-                    self._on_episode_end(i)
-                    learner.episode_ended()
-                    if not per_step:
-                        stds[i] = max(self.exploration_std_min, stds[i] * self.exploration_decay)
-                    self._episode_num += 1
-                    if log_interval is not None and self._episode_num % log_interval == 0:
-                        engine.sync()
-                        self.dump_logs()
-                        engine.resume()
-        if per_step:
-            if len(stds) == 1:  # np.maximum's arithmetic on the one sigma, without its cost
-                stds[0] = max(self.exploration_std_min, stds[0] * self.exploration_decay)
-            else:
-                np.maximum(self.exploration_std_min, stds * self.exploration_decay, out=stds)
-        if any_done or per_step:
-            engine.sigmas_changed()
-            # a plain attribute: nn.Module's __setattr__ would look for a parameter of that name first
-            self.policy.__dict__["exploration_std"] = float(stds[0])
-        acted_std = engine.acted_std()
-        if acted_std is not None:
-            self._train_stats.count_learned_std(acted_std)
-
-    def _finish_step(self, new_obs: np.ndarray, dones: np.ndarray, callback: BaseCallback, step_locals: dict) -> bool:
-        """The end of a step: the next observation, and the callbacks (which see the step's locals)."""
-        self._last_obs = new_obs  # type: ignore[assignment]
-        self._last_episode_starts = dones
-        if self._vec_normalize_env is not None:
-            self._last_original_obs = self._vec_normalize_env.get_original_obs()
-        callback.update_locals(step_locals)
-        return callback.on_step()
+        actions, learned_actions = self._act_step(obs)
+        new_obs, rewards, dones, infos = self.env.step(actions.reshape((self.n_envs, *self.action_space.shape)))
+        return self._learn_step(obs, actions, learned_actions, new_obs, rewards, dones, infos, callback, log_interval)

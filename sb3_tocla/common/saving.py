@@ -93,7 +93,7 @@ class Saving(BaseAlgorithm):
 
     def _excluded_save_params(self) -> list[str]:
         # the learner holds (views of) the policy's tensors: made again by learn()
-        return [*super()._excluded_save_params(), "_learner", "_settings", "_engine", "_step_state"]
+        return [*super()._excluded_save_params(), "_learner", "_settings", "_engine", "_step_state", "_live_session"]
 
     def save(
         self,
