@@ -40,6 +40,7 @@ __all__ = ["LiveSession", "SpacesEnv"]
 # where a session stands: before its first call, an action waiting for its outcome, an episode in
 # progress with no action waiting, an episode ended (its last step waits for the next first observation),
 # stopped (a callback said so, or total_timesteps were done), closed
+_FLOAT32_MAX = float(np.finfo(np.float32).max)
 _NEW, _ACTED, _READY, _ENDED, _STOPPED, _CLOSED = "new", "acted", "ready", "ended", "stopped", "closed"
 
 
@@ -272,12 +273,13 @@ class LiveSession:
             value = float(reward)
         except (TypeError, ValueError):
             raise ValueError(f"observe(): reward must be a number, got {reward!r}") from None
-        rewards = np.array([value], np.float32)  # VecEnv's rewards are float32
-        if not math.isfinite(float(rewards[0])):
+        if not (math.isfinite(value) and abs(value) <= _FLOAT32_MAX):
+            what = "is not finite" if not math.isfinite(value) else "is beyond float32's range (VecEnv rewards are float32)"
             raise ValueError(
-                f"observe(): reward is not finite at step {self.num_timesteps + 1}: {reward!r} "
-                f"({rewards[0]} as float32); nothing was learned from this step: observe it again with a finite reward"
+                f"observe(): reward {what} at step {self.num_timesteps + 1}: {reward!r}; nothing was learned from this "
+                "step: observe it again with a finite reward"
             )
+        rewards = np.array([value], np.float32)  # a VecEnv's rewards are float32
         next_batch = self._observation("observe", "next_obs", next_obs)
         assert self._obs is not None and self._actions is not None
         info = dict(info) if info is not None else {}
