@@ -2,6 +2,7 @@
 
 from sb3_tocla.ac import AC
 from sb3_tocla.cacla import CACLA
+from sb3_tocla.common.live import SpacesEnv
 from sb3_tocla.common.obgd import ObGD
 from sb3_tocla.common.online import DivergenceError
 from sb3_tocla.fac import FAC
@@ -9,4 +10,4 @@ from sb3_tocla.stream_ac import StreamAC
 from sb3_tocla.tocla import TOCLA
 from sb3_tocla.version import __version__
 
-__all__ = ["AC", "CACLA", "FAC", "TOCLA", "DivergenceError", "ObGD", "StreamAC", "__version__"]
+__all__ = ["AC", "CACLA", "FAC", "TOCLA", "DivergenceError", "ObGD", "SpacesEnv", "StreamAC", "__version__"]

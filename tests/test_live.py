@@ -1,8 +1,10 @@
 """Live sessions (sb3_tocla/common/live.py): a loop the user owns learns what learn() learns, and bad use is refused."""
 
 import copy
+import importlib.util
 import io
 import math
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -425,3 +427,15 @@ def test_a_divergence_closes_the_session_with_what_was_learned_written_back():
         session.observe(0.0, obs)
     assert not session.running and model._engine is None and model._live_session is None
     model.save(io.BytesIO())  # the model is whole
+
+
+def test_the_fixed_rate_example_runs_saves_and_resumes(tmp_path):
+    spec = importlib.util.spec_from_file_location("live_control", Path(__file__).parents[1] / "examples" / "live_control.py")
+    example = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(example)
+    path = str(tmp_path / "live.zip")
+    first = example.main(["--env", "Pendulum-v1", "--hz", "200", "--seconds", "1.5", "--save", path])
+    assert first["ticks"] > 20 and first["steps_learned"] == first["ticks"] + 1  # and the first tick, untimed
+    assert first["act_observe_median_us"] > 0 and first["late_ticks"] <= first["ticks"]
+    again = example.main(["--env", "Pendulum-v1", "--hz", "200", "--seconds", "1", "--save", path, "--resume", path])
+    assert again["steps_learned"] == first["steps_learned"] + again["ticks"] + 1
