@@ -148,6 +148,7 @@ class LiveSession:
         self._why_stopped = ""
         space = model.observation_space
         self._obs_shape, self._obs_dtype = tuple(space.shape), space.dtype
+        self._batch_shape = (1, *self._obs_shape)
         self._action_shape = tuple(model.action_space.shape)
         # the step in progress: the observation acted in, the actions; an ended episode's last step's outcome
         self._obs: np.ndarray | None = None
@@ -346,17 +347,20 @@ class LiveSession:
             )
 
     def _observation(self, call: str, name: str, obs: Any) -> np.ndarray:
-        """``obs`` checked and as a batch of one, in the observation space's dtype (as a VecEnv gives it)."""
-        array = np.asarray(obs)
+        """``obs`` checked, as a new batch of one in the observation space's dtype (as a VecEnv gives it)."""
+        array = obs if type(obs) is np.ndarray else np.asarray(obs)
         if array.shape != self._obs_shape:
             raise ValueError(
                 f"{call}(): {name} must have the observation space's shape {self._obs_shape}, got shape {array.shape}"
             )
-        if array.dtype.kind not in "biuf":
+        if array.dtype == self._obs_dtype:
+            batch = array.reshape(self._batch_shape).copy()
+        elif array.dtype.kind in "biuf":
+            batch = array.astype(self._obs_dtype).reshape(self._batch_shape)
+        else:
             raise ValueError(f"{call}(): {name} must hold real numbers, got dtype {array.dtype}")
-        batch = np.empty((1, *self._obs_shape), self._obs_dtype)
-        batch[0] = array
-        if not math.isfinite(batch.sum()) and not np.isfinite(batch).all():
+        # one sum of a list (a sum of finite values may overflow: the slow check then finds nothing)
+        if not math.isfinite(sum(batch.ravel().tolist())) and not np.isfinite(batch).all():
             raise ValueError(
                 f"{call}(): {name} is not finite at step {self.num_timesteps + 1}: {array}; nothing was learned from it: "
                 "give a finite observation"
@@ -393,7 +397,9 @@ class LiveSession:
         assert callback is not None
         try:
             taken, learned = actions
-            going = model._learn_step(obs, taken, learned, new_obs, rewards, dones, infos, callback, self._log_interval)
+            going = model._learn_step(
+                obs, taken, learned, new_obs, rewards, dones, infos, callback, self._log_interval, checked=True
+            )
         except Exception:
             self.close()
             raise

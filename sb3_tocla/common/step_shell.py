@@ -56,18 +56,20 @@ class StepShell(BaseAlgorithm):
         infos: list[dict[str, Any]],
         callback: BaseCallback,
         log_interval: int | None,
+        checked: bool = False,
     ) -> bool:
         """
         What follows the env's step (``VecEnv.step``'s outputs): the engine's learning, the episode
-        ends, the callbacks. False: stop training.
+        ends, the callbacks. False: stop training. ``checked``: the caller found ``new_obs`` and
+        ``rewards`` finite (a live session checks what it is given first).
         """
         assert self._engine is not None
         engine, n_envs = self._engine, self.n_envs
         self.num_timesteps += n_envs
         reward_list = rewards.tolist()
         # one sum each (a sum of finite values may overflow: the slow check then finds nothing)
-        if not (math.isfinite(sum(reward_list)) and math.isfinite(new_obs.sum())):
-            assert self.env is not None  # a live session checks what it is given first
+        if not checked and not (math.isfinite(sum(reward_list)) and math.isfinite(new_obs.sum())):
+            assert self.env is not None
             refuse_env_output(self.env, new_obs, rewards, self.num_timesteps)
         self._update_info_buffer(infos, dones)
 
