@@ -292,7 +292,8 @@ class FusedStep:
         # the running statistics, as flat views
         if self._running:
             moments = (policy.obs_mean.numpy(), policy.obs_var.numpy(), policy.obs_count.numpy())
-            self._obs_stats = (moments[0].reshape(-1), moments[1].reshape(-1), moments[2].reshape(1))
+            d = policy.normalized_dims  # the raw last dimensions have no statistics
+            self._obs_stats = (moments[0].reshape(-1)[:d], moments[1].reshape(-1)[:d], moments[2].reshape(1))
         else:
             self._obs_stats = (np.zeros(0), np.zeros(0), np.zeros(1))
         self._bound = (policy.actor_optimizer.state, policy.critic_optimizer.state, policy._buffers.get("obs_mean"))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import warnings
 from typing import Any
 
@@ -128,17 +129,19 @@ def _mlp(
     return nn.Sequential(*layers)
 
 
-def sparse_init_(weight: th.Tensor, sparsity: float) -> None:
+def sparse_init_(weight: th.Tensor, sparsity: float, rounding: str = "down") -> None:
     """
     Sparse initialisation: U(-1/sqrt(fan_in), 1/sqrt(fan_in)), then for each output unit (row) the
-    fraction ``sparsity`` of its input weights (rounded down) set to zero, at random places.
+    fraction ``sparsity`` of its input weights set to zero, at random places.
 
     :param weight: a linear layer's weight, shape (fan_out, fan_in), changed in place
     :param sparsity: the fraction of zeros per row, in [0, 1)
+    :param rounding: the number of zeros ``sparsity * fan_in`` rounded ``"down"`` or ``"up"`` (stream
+        AC(lambda)'s reference code: with 12 inputs and sparsity 0.9, 10 zeros down, 11 up)
     """
     fan_out, fan_in = weight.shape
     bound = 1.0 / np.sqrt(fan_in)
-    n_zeros = int(sparsity * fan_in)
+    n_zeros = int(sparsity * fan_in) if rounding == "down" else math.ceil(sparsity * fan_in)
     with th.no_grad():
         weight.uniform_(-bound, bound)
         if n_zeros > 0:
@@ -183,6 +186,11 @@ class OnlineActorCriticPolicy(BasePolicy):
     :param init_sparsity: None: Xavier-uniform weights; a fraction in [0, 1): sparse initialisation of
         every linear layer, heads included (U(+-1/sqrt(fan_in)), then that fraction of each output
         unit's input weights set to zero); biases start at 0 either way
+    :param sparse_rounding: how ``init_sparsity`` times a unit's inputs becomes its number of zeros:
+        ``"down"`` or ``"up"`` (as stream AC(lambda)'s reference code; see :func:`sparse_init_`)
+    :param raw_last_dims: with ``normalize_observations="running"``, the last this many observation
+        dimensions are left out of the running statistics and reach the networks as they are (a
+        time feature's, which stream AC(lambda)'s reference appends after normalisation); 0: none
     :param learn_std: the actor learns a state-dependent standard deviation (a softplus head); only
         for the policy-gradient algorithms (AC, FAC, StreamAC)
     :param squash_mean: squash the mean into the action box with tanh (True), or map the actor's
@@ -214,6 +222,8 @@ class OnlineActorCriticPolicy(BasePolicy):
         fast_updates: bool = True,
         layer_norm: bool = False,
         init_sparsity: float | None = None,
+        sparse_rounding: str = "down",
+        raw_last_dims: int = 0,
         learn_std: bool = False,
         squash_mean: bool = True,
         critic_optimizer_kwargs: dict[str, Any] | None = None,
@@ -282,6 +292,9 @@ class OnlineActorCriticPolicy(BasePolicy):
         self.fast_updates = bool(fast_updates)
         self.layer_norm = bool(layer_norm)
         self.init_sparsity = init_sparsity
+        if sparse_rounding not in ("down", "up"):
+            raise ValueError(f"sparse_rounding must be 'down' or 'up', got {sparse_rounding!r}")
+        self.sparse_rounding = sparse_rounding
         self.learn_std = bool(learn_std)
         self.squash_mean = bool(squash_mean)
         self.critic_optimizer_kwargs = critic_optimizer_kwargs
@@ -304,7 +317,7 @@ class OnlineActorCriticPolicy(BasePolicy):
                 if init_sparsity is None:
                     nn.init.xavier_uniform_(module.weight)
                 else:
-                    sparse_init_(module.weight, float(init_sparsity))
+                    sparse_init_(module.weight, float(init_sparsity), sparse_rounding)
                 nn.init.zeros_(module.bias)
 
         #: "bounds", "running" or "none"
@@ -318,8 +331,22 @@ class OnlineActorCriticPolicy(BasePolicy):
         self.register_buffer("obs_offset", th.as_tensor(offset, dtype=th.float32), persistent=False)
         self.obs_scale_np = scale.astype(np.float32)
         self.obs_offset_np = offset.astype(np.float32)
+        if (
+            isinstance(raw_last_dims, (bool, np.bool_))
+            or not isinstance(raw_last_dims, (int, np.integer))
+            or not 0 <= raw_last_dims < obs_dim
+            or (raw_last_dims and self.observation_normalization != "running")
+        ):
+            raise ValueError(
+                f"raw_last_dims must be an int in [0, {obs_dim}) (the observation's dimensions), and 0 unless "
+                f"normalize_observations='running', got {raw_last_dims!r} with {self.observation_normalization!r}"
+            )
+        #: the last dimensions the running statistics leave out; the others are normalised
+        self.raw_last_dims = int(raw_last_dims)
+        self.normalized_dims = obs_dim - self.raw_last_dims
         if self.observation_normalization == "running":
-            # saved with the model (persistent buffers), updated by the algorithm during learn()
+            # saved with the model (persistent buffers), updated by the algorithm during learn(); those of
+            # the raw last dimensions stay at mean 0 and variance 1
             self.register_buffer("obs_mean", th.zeros(obs_dim, dtype=th.float64))
             self.register_buffer("obs_var", th.ones(obs_dim, dtype=th.float64))
             self.register_buffer("obs_count", th.tensor(1e-4, dtype=th.float64))
@@ -354,6 +381,8 @@ class OnlineActorCriticPolicy(BasePolicy):
                 fast_updates=self.fast_updates,
                 layer_norm=self.layer_norm,
                 init_sparsity=self.init_sparsity,
+                sparse_rounding=self.sparse_rounding,
+                raw_last_dims=self.raw_last_dims,
                 learn_std=self.learn_std,
                 squash_mean=self.squash_mean,
                 critic_optimizer_kwargs=self.critic_optimizer_kwargs,
@@ -393,16 +422,20 @@ class OnlineActorCriticPolicy(BasePolicy):
         buffers = self._buffers  # by name: nn.Module's attribute lookup is slow, and this runs at every step
         arrays = [buffers["obs_mean"], buffers["obs_var"], buffers["obs_count"]]
         kept = self.__dict__.get("_observation_moments")
+        d = self.normalized_dims
+        if d < obs.shape[1]:
+            obs = obs[:, :d]  # the raw last dimensions have no statistics
         if kept is not None and all(a is b for a, b in zip(kept[0], arrays, strict=True)):
             kept[1].update(obs)  # the views of the same tensors
         elif arrays[0].device.type == "cpu":
             # in place, through views of the tensors (kept while the tensors are the same)
-            kept = (arrays, RunningMoments(arrays=tuple(t.numpy() for t in arrays)))
+            mean, var, count = (t.numpy() for t in arrays)
+            kept = (arrays, RunningMoments(arrays=(mean[:d], var[:d], count)))
             self.__dict__["_observation_moments"] = kept
             kept[1].update(obs)
         else:
             copies = tuple(t.cpu().numpy() for t in arrays)
-            RunningMoments(arrays=copies).update(obs)
+            RunningMoments(arrays=(copies[0][:d], copies[1][:d], copies[2])).update(obs)
             for tensor, copy in zip(arrays, copies, strict=True):
                 tensor.copy_(th.as_tensor(copy))
 

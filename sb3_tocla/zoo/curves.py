@@ -19,10 +19,24 @@ from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["RunCurve", "eval_at", "eval_within", "merge_episodes", "return_at", "solve_step", "training_curve", "wall_time_at"]
+__all__ = [
+    "REFERENCE_BIN",
+    "RunCurve",
+    "binned_returns",
+    "eval_at",
+    "eval_within",
+    "last_bin_return",
+    "merge_episodes",
+    "return_at",
+    "solve_step",
+    "training_curve",
+    "wall_time_at",
+]
 
 #: episodes in the moving average of the training return, as the paper's "last 10 episodes"
 WINDOW = 10
+#: stream AC(lambda)'s figures: the mean return of the training episodes that end in each bin of this many steps
+REFERENCE_BIN = 50_000
 
 
 class RunCurve:
@@ -157,3 +171,46 @@ def eval_within(eval_wall_s: np.ndarray, eval_returns: np.ndarray, seconds: floa
     """
     within = np.flatnonzero(np.asarray(eval_wall_s) <= seconds)
     return float(eval_returns[within[-1]]) if within.size else math.nan
+
+
+def binned_returns(run: RunCurve, bin_steps: int = REFERENCE_BIN) -> tuple[np.ndarray, np.ndarray]:
+    """
+    The mean return of the training episodes that ended in each bin of ``bin_steps`` steps (bin k
+    holds the episodes whose last step is in (k * bin_steps, (k + 1) * bin_steps]): stream
+    AC(lambda)'s learning curves, which record the exploring policy's episodes, raw reward.
+
+    :param run: the run's training episodes
+    :param bin_steps: the steps of a bin, > 0
+    :return: each bin's last step, and its mean return (NaN where no episode ended in it), up to the
+        bin of the run's last episode
+    """
+    if bin_steps <= 0:
+        raise ValueError(f"bin_steps must be > 0, got {bin_steps}")
+    if len(run) == 0:
+        return np.zeros(0, np.int64), np.zeros(0)
+    bins = (run.steps - 1) // bin_steps
+    counts = np.bincount(bins)
+    sums = np.bincount(bins, weights=run.returns)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        means = np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
+    return (np.arange(len(counts)) + 1) * bin_steps, means
+
+
+def last_bin_return(run: RunCurve, steps: int, bin_steps: int = REFERENCE_BIN) -> float:
+    """
+    The mean return of the training episodes that ended in the bin of ``bin_steps`` steps ending at
+    ``steps`` (in (steps - bin_steps, steps]): stream AC(lambda)'s "final average episodic return"
+    read at ``steps``.
+
+    :param run: the run's training episodes
+    :param steps: the step count the bin ends at (a multiple of ``bin_steps``), at most the run's last episode's end
+    :param bin_steps: the steps of a bin
+    :return: the mean return, NaN if no episode ended in the bin
+    """
+    if steps % bin_steps or steps <= 0:
+        raise ValueError(f"steps must be a positive multiple of bin_steps ({bin_steps}), got {steps}")
+    if len(run) == 0 or run.steps[-1] < steps - bin_steps:
+        last = run.steps[-1] if len(run) else 0
+        raise ValueError(f"the run's episodes end at step {last}, before the bin ending at {steps}")
+    inside = (run.steps > steps - bin_steps) & (run.steps <= steps)
+    return float(run.returns[inside].mean()) if inside.any() else math.nan
