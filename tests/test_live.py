@@ -439,3 +439,10 @@ def test_the_fixed_rate_example_runs_saves_and_resumes(tmp_path):
     assert first["act_observe_median_us"] > 0 and first["late_ticks"] <= first["ticks"]
     again = example.main(["--env", "Pendulum-v1", "--hz", "200", "--seconds", "1", "--save", path, "--resume", path])
     assert again["steps_learned"] == first["steps_learned"] + again["ticks"] + 1
+
+
+def test_a_session_writes_tensorboard_logs(tmp_path):
+    model = make(CACLA, True, tensorboard_log=str(tmp_path))
+    by_hand(model, 120, session_kwargs=dict(log_interval=1, tb_log_name="live"))
+    events = list((tmp_path / "live_1").glob("events.out.tfevents.*"))
+    assert events and events[0].stat().st_size > 0
