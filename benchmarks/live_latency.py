@@ -159,7 +159,7 @@ def main(argv: list[str] | None = None) -> None:
                     measured[f"{env_id}/{name}/learn(1)"] = loop
                     print(
                         f"round {r} {env_id}/{name} learn(1): median {loop['median_us']:.0f} us, p99 {loop['p99_us']:.0f} us"
-                    )  # noqa: E501
+                    )
         rounds.append(measured)
 
     summary: dict = {}

@@ -97,7 +97,8 @@ def test_the_reference_metric_bins_the_training_episodes():
     run = RunCurve(returns=[1, 2, 3, 4, 5, 6, 7], lengths=[30_000] * 7)
     ends, means = binned_returns(run)
     np.testing.assert_array_equal(ends, [50_000, 100_000, 150_000, 200_000, 250_000])
-    np.testing.assert_array_equal(means, [1.0, 2.5, 4.5, 6.0, 7.0])  # (0, 50k]: 30k; (50k, 100k]: 60k, 90k; (100k, 150k]: 120k, 150k
+    # (0, 50k]: the episode ending at 30k; (50k, 100k]: 60k, 90k; (100k, 150k]: 120k, 150k; ...
+    np.testing.assert_array_equal(means, [1.0, 2.5, 4.5, 6.0, 7.0])
     assert last_bin_return(run, 100_000) == 2.5 and last_bin_return(run, 250_000) == 7.0
     sparse = RunCurve(returns=[1.0, 9.0], lengths=[20_000, 100_000])  # nothing ends in (50k, 100k]
     assert math.isnan(binned_returns(sparse)[1][1]) and math.isnan(last_bin_return(sparse, 100_000))

@@ -1,0 +1,79 @@
+"""benchmarks/tuners.py: GEGA and Optuna's tuners on one fitness at an equal budget of environment steps (smoke runs)."""
+
+import json
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parents[1] / "benchmarks"))  # the benchmark scripts import as their folder's modules
+import tuners
+
+PROBLEM = tuners.smoke_problem()
+RUN_STEPS = PROBLEM.episodes * PROBLEM.env_kwargs["max_episode_steps"]  # the most one run can take
+
+
+@pytest.fixture(scope="module")
+def smoke_records(tmp_path_factory):
+    output = tmp_path_factory.mktemp("tuners")
+    tuners.run_studies(PROBLEM, tuners.ARMS, range(1), output, workers=1)
+    return output, {arm: json.loads((output / PROBLEM.name / arm / "seed_0.json").read_text()) for arm in tuners.ARMS}
+
+
+def test_every_arm_spends_the_budget_and_no_more_than_one_run_beyond(smoke_records):
+    _, records = smoke_records
+    for arm, record in records.items():
+        assert PROBLEM.budget <= record["steps"] < PROBLEM.budget + RUN_STEPS, arm
+        assert record["genomes"] >= 1 and record["runs"] >= record["genomes"], arm
+        assert record["trajectory"][-1][0] <= record["steps"], arm
+        best = [b for _, b in record["trajectory"]]
+        assert best == sorted(best, reverse=True), arm  # best so far never gets worse
+        assert record["best_fitness"] == min(best), arm
+        held = record["held_out"]
+        assert held["steps"] == len(tuners.HELD_OUT_SEEDS) * RUN_STEPS and np.isfinite(held["fitness"]), arm
+
+
+def test_the_steps_counted_are_the_runs_steps(monkeypatch):
+    # every run's steps reach the ledger: a study of 3 runs' budget records the steps of the runs it made
+    spent = []
+    original = tuners._Ledger.ran
+
+    def ran(self, result, seed):
+        spent.append(int(result["steps"]))
+        original(self, result, seed)
+
+    monkeypatch.setattr(tuners._Ledger, "ran", ran)
+    record = tuners.study(replace(PROBLEM, budget=3 * RUN_STEPS), "random", 1)
+    assert record["steps"] == sum(spent) and record["runs"] == len(spent) == 3
+
+
+def test_pruning_buys_more_genomes_for_the_same_steps_and_no_worse_a_best():
+    # shared-bound pruning does not change GEGA's trajectory: with the same steps it gets further along it
+    # conftest's move-to-target task (returns <= 0, so B = 0; 10-step episodes that vary with the start)
+    problem = replace(PROBLEM, env_id="TuningMoveToTarget-v0", env_kwargs={}, episodes=4, budget=1_600)
+    pruned, unpruned = tuners.study(problem, "gega", 3), tuners.study(problem, "gega-unpruned", 3)
+    assert pruned["genomes"] > unpruned["genomes"]
+    assert pruned["best_fitness"] <= unpruned["best_fitness"]
+    assert abs(pruned["steps"] - unpruned["steps"]) < 2 * 40
+
+
+def test_a_rerun_skips_the_finished_studies_and_refuses_another_budget(smoke_records):
+    output, _ = smoke_records
+    assert tuners.run_studies(PROBLEM, tuners.ARMS, range(1), output) == []
+    with pytest.raises(SystemExit, match="a study of another budget"):
+        tuners.run_studies(replace(PROBLEM, budget=900), ("tpe",), range(1), output)
+
+
+def test_the_report_has_a_row_per_arm_and_a_figure(smoke_records):
+    output, _ = smoke_records
+    text = tuners.report(output)
+    for arm in tuners.ARMS:
+        assert f"| {arm} | 1 |" in text
+    assert (output / f"{PROBLEM.name}.png").stat().st_size > 0
+
+
+def test_an_unknown_arm_is_refused():
+    with pytest.raises(ValueError, match="arm must be one of"):
+        tuners.study(PROBLEM, "hyperband", 0)
