@@ -95,10 +95,10 @@ def problems() -> dict[str, Problem]:
             ("td_lambda", 0.0, 1.0, "linear"),
             ("exploration_std", 0.05, 2.0, "log"),
         ),
-        60,
+        600,
         2,
         10_000.0,
-        400_000,
+        600_000,
         fixed_kwargs={"recipe": "streaming"},
     )
     return out
