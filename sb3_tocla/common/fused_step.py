@@ -78,86 +78,109 @@ def _act(obs, noise, sigma, sampled, low, high, actor):  # pragma: no cover - co
     return actions, learned, finite, std_sum / n_act, means
 
 
-@numba.njit(**JIT)
-def _learn(
-    obs, action, reward, new_obs, next_obs, terminated, truncated, sigma, critic_lr, critic_kappa, actor_lr, actor_kappa, b
-):  # fmt: skip  # pragma: no cover - compiled
+def _make_learn(rule: int):
     """
-    One step's learning, as the Python step does it (see the module's docstring), with the arrays and
-    settings of ``b`` (a ``_LearnArgs``); returns a status and the value it concerns. ``horizon`` 0 is
-    TD(0) (OneStepReturn), else the K-bounded return.
+    The compiled ``_learn`` of one actor rule (:data:`CACLA` or :data:`SCORE`). The rule is a constant
+    of the function, not an argument, so that numba prunes the other rule's branch before it types
+    the function: a configuration compiles only its own rule's kernels (StreamAC never the CACLA
+    step, TOCLA never the score step), and each is cached under its own name.
     """
-    running, obs_mean, obs_var, obs_count = b.running, b.obs_mean, b.obs_var, b.obs_count
-    scaling, returns, ret_mean, ret_var, ret_count, gamma = b.scaling, b.returns, b.ret_mean, b.ret_var, b.ret_count, b.gamma
-    horizon, decay, value_weight, front_b, front_a, back = b.horizon, b.decay, b.value_weight, b.front_b, b.front_a, b.back
-    maps, sizes, indices, targets = b.maps, b.sizes, b.indices, b.targets
-    pending_obs, pending_actions, queue = b.pending_obs, b.pending_actions, b.queue
-    rule, sigmas, entropy_coef, trace_decay = b.rule, b.sigmas, b.entropy_coef, b.trace_decay
-    critic, actor, stats, scaled = b.critic, b.actor, b.stats, b.scaled
-    sigmas[0] = sigma
-    if running:
-        _merge_one(obs_mean, obs_var, obs_count, new_obs.ravel())
-    reward64 = np.float64(reward)
-    if scaling:
-        _scale_one(returns, ret_mean, ret_var, ret_count, reward64, terminated or truncated, gamma, scaled)
-        reward64 = np.float64(scaled[0])
-    values, finite = _values(next_obs, critic)
-    if not finite:
-        return VALUE_NOT_FINITE, values[0]
-    # the waiting (S, A): a ring buffer, queue = (index of the oldest, count)
-    capacity = pending_obs.shape[0]
-    slot = (queue[0] + queue[1]) % capacity
-    for j in range(pending_obs.shape[1]):  # element by element, as in _act
-        pending_obs[slot, j] = obs[0, j]
-    for k in range(pending_actions.shape[1]):
-        pending_actions[slot, k] = action[0, k]
-    queue[1] += 1
-    if horizon == 0:
-        targets[0] = one_step_target(reward64, values[0], terminated, gamma)
-        sizes[2] = 0 if (terminated or truncated) else sizes[2] + 1  # OneStepReturn's episode index
-        n_ready = 1
-    else:
-        n_ready = kbounded_step(front_b, front_a, back, maps, sizes, reward64, values[0], terminated, truncated,
-                                decay, value_weight, horizon, indices, targets)  # fmt: skip
-    weights = np.ones(1)
-    for r in range(n_ready):
-        head = queue[0]
-        queue[0] = (head + 1) % capacity
-        queue[1] -= 1
-        s_obs = pending_obs[head : head + 1]
-        s_action = pending_actions[head : head + 1]
-        target = targets[r : r + 1]
-        before, _ = _critic_step(s_obs, target, trace_decay, critic_lr, critic_kappa, critic)
-        advantage = target[0] - before[0]
-        critic_loss = 0.5 * (advantage * advantage) / 1
-        if not np.isfinite(critic_loss):
-            return CRITIC_NOT_FINITE, critic_loss
-        if rule == CACLA:
-            weights[0] = _cacla_weight(advantage)
-            if weights[0] != 0.0:
-                loss, _ = _actor_step(s_obs, s_action, weights, 1.0, actor_lr, actor_kappa, actor)
+
+    def _learn(
+        obs, action, reward, new_obs, next_obs, terminated, truncated, sigma,
+        critic_lr, critic_kappa, actor_lr, actor_kappa, b,
+    ):  # fmt: skip  # pragma: no cover - compiled
+        """
+        One step's learning, as the Python step does it (see the module's docstring), with the arrays and
+        settings of ``b`` (a ``_LearnArgs``); returns a status and the value it concerns. ``horizon`` 0 is
+        TD(0) (OneStepReturn), else the K-bounded return. ``rule`` is a constant of the compiled
+        function (see :func:`_make_learn`).
+        """
+        running, obs_mean, obs_var, obs_count = b.running, b.obs_mean, b.obs_var, b.obs_count
+        scaling, returns, ret_mean, ret_var, ret_count, gamma = (
+            b.scaling,
+            b.returns,
+            b.ret_mean,
+            b.ret_var,
+            b.ret_count,
+            b.gamma,
+        )
+        horizon, decay, value_weight, front_b, front_a, back = b.horizon, b.decay, b.value_weight, b.front_b, b.front_a, b.back
+        maps, sizes, indices, targets = b.maps, b.sizes, b.indices, b.targets
+        pending_obs, pending_actions, queue = b.pending_obs, b.pending_actions, b.queue
+        sigmas, entropy_coef, trace_decay = b.sigmas, b.entropy_coef, b.trace_decay
+        critic, actor, stats, scaled = b.critic, b.actor, b.stats, b.scaled
+        sigmas[0] = sigma
+        if running:
+            _merge_one(obs_mean, obs_var, obs_count, new_obs.ravel())
+        reward64 = np.float64(reward)
+        if scaling:
+            _scale_one(returns, ret_mean, ret_var, ret_count, reward64, terminated or truncated, gamma, scaled)
+            reward64 = np.float64(scaled[0])
+        values, finite = _values(next_obs, critic)
+        if not finite:
+            return VALUE_NOT_FINITE, values[0]
+        # the waiting (S, A): a ring buffer, queue = (index of the oldest, count)
+        capacity = pending_obs.shape[0]
+        slot = (queue[0] + queue[1]) % capacity
+        for j in range(pending_obs.shape[1]):  # element by element, as in _act
+            pending_obs[slot, j] = obs[0, j]
+        for k in range(pending_actions.shape[1]):
+            pending_actions[slot, k] = action[0, k]
+        queue[1] += 1
+        if horizon == 0:
+            targets[0] = one_step_target(reward64, values[0], terminated, gamma)
+            sizes[2] = 0 if (terminated or truncated) else sizes[2] + 1  # OneStepReturn's episode index
+            n_ready = 1
+        else:
+            n_ready = kbounded_step(front_b, front_a, back, maps, sizes, reward64, values[0], terminated, truncated,
+                                    decay, value_weight, horizon, indices, targets)  # fmt: skip
+        weights = np.ones(1)
+        for r in range(n_ready):
+            head = queue[0]
+            queue[0] = (head + 1) % capacity
+            queue[1] -= 1
+            s_obs = pending_obs[head : head + 1]
+            s_action = pending_actions[head : head + 1]
+            target = targets[r : r + 1]
+            before, _ = _critic_step(s_obs, target, trace_decay, critic_lr, critic_kappa, critic)
+            advantage = target[0] - before[0]
+            critic_loss = 0.5 * (advantage * advantage) / 1
+            if not np.isfinite(critic_loss):
+                return CRITIC_NOT_FINITE, critic_loss
+            if rule == CACLA:
+                weights[0] = _cacla_weight(advantage)
+                if weights[0] != 0.0:
+                    loss, _ = _actor_step(s_obs, s_action, weights, 1.0, actor_lr, actor_kappa, actor)
+                    if not np.isfinite(loss):
+                        return ACTOR_NOT_FINITE, loss
+                    stats[N_ACTOR_UPDATES] += 1.0
+                    stats[ACTOR_LOSS] += loss
+                    stats[ACTOR_STEPS] += 1.0
+            elif advantage != 0.0:
+                advantages = np.full(1, advantage)
+                loss, status = _score_step(s_obs, s_action, advantages, sigmas, entropy_coef, 1.0, trace_decay,
+                                                  actor_lr, actor_kappa, actor)  # fmt: skip
+                if status == _INVALID_NORMAL:
+                    return INVALID_NORMAL, loss
                 if not np.isfinite(loss):
                     return ACTOR_NOT_FINITE, loss
                 stats[N_ACTOR_UPDATES] += 1.0
                 stats[ACTOR_LOSS] += loss
                 stats[ACTOR_STEPS] += 1.0
-        elif advantage != 0.0:
-            advantages = np.full(1, advantage)
-            loss, status = _score_step(s_obs, s_action, advantages, sigmas, entropy_coef, 1.0, trace_decay,
-                                              actor_lr, actor_kappa, actor)  # fmt: skip
-            if status == _INVALID_NORMAL:
-                return INVALID_NORMAL, loss
-            if not np.isfinite(loss):
-                return ACTOR_NOT_FINITE, loss
-            stats[N_ACTOR_UPDATES] += 1.0
-            stats[ACTOR_LOSS] += loss
-            stats[ACTOR_STEPS] += 1.0
-        stats[N_UPDATES] += 1.0
-        stats[CRITIC_LOSS] += critic_loss * 1
-        stats[TD_ERROR] += advantage
-        stats[POSITIVE] += 1.0 if advantage > 0.0 else 0.0
-        stats[SAMPLES] += 1.0
-    return OK, 0.0
+            stats[N_UPDATES] += 1.0
+            stats[CRITIC_LOSS] += critic_loss * 1
+            stats[TD_ERROR] += advantage
+            stats[POSITIVE] += 1.0 if advantage > 0.0 else 0.0
+            stats[SAMPLES] += 1.0
+        return OK, 0.0
+
+    _learn.__qualname__ = _learn.__name__ = f"_learn_{'cacla' if rule == CACLA else 'score'}"
+    return numba.njit(**JIT)(_learn)
+
+
+#: the compiled step's learning, by actor rule
+_LEARN = {rule: _make_learn(rule) for rule in (CACLA, SCORE)}
 
 
 # What _learn reads besides a step's own inputs, as one numba struct (as fast_recipe's bundles): a
@@ -167,7 +190,7 @@ _FIELDS = (
     "scaling", "returns", "ret_mean", "ret_var", "ret_count", "gamma",
     "horizon", "decay", "value_weight", "front_b", "front_a", "back", "maps", "sizes", "indices", "targets",
     "pending_obs", "pending_actions", "queue",
-    "rule", "sigmas", "entropy_coef", "trace_decay", "critic", "actor", "stats", "scaled",
+    "sigmas", "entropy_coef", "trace_decay", "critic", "actor", "stats", "scaled",
 )  # fmt: skip
 
 
@@ -188,12 +211,12 @@ structref.define_proxy(_LearnArgs, _LearnArgsType, list(_FIELDS))
 def _new_learn_args(
     running, obs_mean, obs_var, obs_count, scaling, returns, ret_mean, ret_var, ret_count, gamma,
     horizon, decay, value_weight, front_b, front_a, back, maps, sizes, indices, targets,
-    pending_obs, pending_actions, queue, rule, sigmas, entropy_coef, trace_decay, critic, actor, stats, scaled,
+    pending_obs, pending_actions, queue, sigmas, entropy_coef, trace_decay, critic, actor, stats, scaled,
 ):  # fmt: skip  # pragma: no cover - compiled
     return _LearnArgs(
         running, obs_mean, obs_var, obs_count, scaling, returns, ret_mean, ret_var, ret_count, gamma,
         horizon, decay, value_weight, front_b, front_a, back, maps, sizes, indices, targets,
-        pending_obs, pending_actions, queue, rule, sigmas, entropy_coef, trace_decay, critic, actor, stats, scaled,
+        pending_obs, pending_actions, queue, sigmas, entropy_coef, trace_decay, critic, actor, stats, scaled,
     )  # fmt: skip
 
 
@@ -234,6 +257,7 @@ class FusedStep:
         self.learner = learner
         self._sampled = state.learns_from == "sampled"
         self._rule = RULES[state.compiled_rule]  # type: ignore[index]
+        self._learn_step = _LEARN[self._rule]
         self._entropy_coef = float(state.entropy_coef)
         self._trace_decay = float(learner.trace_decay)
         self._low, self._high = state.action_low, state.action_high
@@ -304,7 +328,7 @@ class FusedStep:
             self._horizon, self._decay, self._value_weight, state.front_b, state.front_a, state.back, state.maps,
             state.sizes, self._indices, self._targets,
             self._pending_obs, self._pending_actions, self._queue,
-            self._rule, self._sigmas, self._entropy_coef, self._trace_decay, self._critic, self._actor, self.stats,
+            self._sigmas, self._entropy_coef, self._trace_decay, self._critic, self._actor, self.stats,
             self._scaled,
         )  # fmt: skip
 
@@ -373,7 +397,7 @@ class FusedStep:
         policy = learner.policy
         actor_group = policy.actor_optimizer.param_groups[0]
         critic_group = policy.critic_optimizer.param_groups[0]
-        status, value = _learn(
+        status, value = self._learn_step(
             obs, learned, reward_list[0], checked, next_obs, terminated[0], truncated[0], float(self.state.stds[0]),
             float(critic_group["lr"]), float(critic_group["kappa"]), float(actor_group["lr"]), float(actor_group["kappa"]),
             self._learn_args,
