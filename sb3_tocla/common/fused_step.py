@@ -78,12 +78,13 @@ def _act(obs, noise, sigma, sampled, low, high, actor):  # pragma: no cover - co
     return actions, learned, finite, std_sum / n_act, means
 
 
-def _make_learn(rule: int):
+def _make_learn(rule: int, kbounded: bool):
     """
-    The compiled ``_learn`` of one actor rule (:data:`CACLA` or :data:`SCORE`). The rule is a constant
-    of the function, not an argument, so that numba prunes the other rule's branch before it types
-    the function: a configuration compiles only its own rule's kernels (StreamAC never the CACLA
-    step, TOCLA never the score step), and each is cached under its own name.
+    The compiled ``_learn`` of one actor rule (:data:`CACLA` or :data:`SCORE`) and one critic target
+    (the K-bounded lambda-return, or TD(0)). Both are constants of the function, not arguments, so
+    that numba prunes the other branches before it types the function: a configuration compiles only
+    its own rule's and target's kernels (StreamAC never the CACLA step, TOCLA never the score step,
+    AC and CACLA never the K-bounded return), and each is cached under its own name.
     """
 
     def _learn(
@@ -93,8 +94,8 @@ def _make_learn(rule: int):
         """
         One step's learning, as the Python step does it (see the module's docstring), with the arrays and
         settings of ``b`` (a ``_LearnArgs``); returns a status and the value it concerns. ``horizon`` 0 is
-        TD(0) (OneStepReturn), else the K-bounded return. ``rule`` is a constant of the compiled
-        function (see :func:`_make_learn`).
+        TD(0) (OneStepReturn), else the K-bounded return. ``rule`` and ``kbounded`` are constants of
+        the compiled function (see :func:`_make_learn`).
         """
         running, obs_mean, obs_var, obs_count = b.running, b.obs_mean, b.obs_var, b.obs_count
         scaling, returns, ret_mean, ret_var, ret_count, gamma = (
@@ -128,7 +129,7 @@ def _make_learn(rule: int):
         for k in range(pending_actions.shape[1]):
             pending_actions[slot, k] = action[0, k]
         queue[1] += 1
-        if horizon == 0:
+        if not kbounded:
             targets[0] = one_step_target(reward64, values[0], terminated, gamma)
             sizes[2] = 0 if (terminated or truncated) else sizes[2] + 1  # OneStepReturn's episode index
             n_ready = 1
@@ -175,12 +176,13 @@ def _make_learn(rule: int):
             stats[SAMPLES] += 1.0
         return OK, 0.0
 
-    _learn.__qualname__ = _learn.__name__ = f"_learn_{'cacla' if rule == CACLA else 'score'}"
+    name = f"_learn_{'cacla' if rule == CACLA else 'score'}_{'kbounded' if kbounded else 'td0'}"
+    _learn.__qualname__ = _learn.__name__ = name
     return numba.njit(**JIT)(_learn)
 
 
-#: the compiled step's learning, by actor rule
-_LEARN = {rule: _make_learn(rule) for rule in (CACLA, SCORE)}
+#: the compiled step's learning, by actor rule and whether the critic's target is the K-bounded return
+_LEARN = {(rule, kbounded): _make_learn(rule, kbounded) for rule in (CACLA, SCORE) for kbounded in (False, True)}
 
 
 # What _learn reads besides a step's own inputs, as one numba struct (as fast_recipe's bundles): a
@@ -257,7 +259,6 @@ class FusedStep:
         self.learner = learner
         self._sampled = state.learns_from == "sampled"
         self._rule = RULES[state.compiled_rule]  # type: ignore[index]
-        self._learn_step = _LEARN[self._rule]
         self._entropy_coef = float(state.entropy_coef)
         self._trace_decay = float(learner.trace_decay)
         self._low, self._high = state.action_low, state.action_high
@@ -282,6 +283,7 @@ class FusedStep:
             self._state = KBoundedState(np.zeros(1), np.zeros(1), np.zeros(1), np.zeros(2), np.zeros(3, np.int64))
             self._state.sizes[2] = estimator._index
         capacity = max(1, self._horizon)
+        self._learn_step = _LEARN[self._rule, self._horizon > 0]  # horizon 0: TD(0)
         obs_dim, act_dim = learner._obs_dim, learner._act_dim
         self._pending_obs = np.zeros((capacity, obs_dim))
         self._pending_actions = np.zeros((capacity, act_dim), np.float32)
