@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 # The CPU build of torch: installed first, so that no requirement pulls a CUDA build of several GB.
 TORCH_SPEC ?= torch==2.13.0
 
-.PHONY: install dev test test-fast lint format demo docs benchmark benchmark-report clean
+.PHONY: install dev test test-fast lint format demo docs benchmark benchmark-report reference-terms tuners clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -72,6 +72,28 @@ benchmark-report: dev
 	begin, end = '<!-- headline: results/benchmark/headline.md -->\n', '<!-- /headline -->'; \
 	table = pathlib.Path('results/benchmark/headline.md').read_text(); \
 	readme.write_text(text[: text.index(begin) + len(begin)] + table + text[text.index(end) :])"
+
+# StreamAC on stream AC(lambda)'s terms (docs/benchmark.md): the v4 tasks at 2M steps as we run them, then with
+# the reference's raw time feature and sparse rounding, then the v5 tasks with them; run again, it skips what finished
+FIXES := "policy_kwargs:dict(raw_last_dims=1,sparse_rounding='up')"
+V4 := OMP_NUM_THREADS=1 $(BIN)/python -m sb3_tocla.zoo.comparison --algos stream_ac --seeds 3 --steps 2000000 --eval-freq 100000 \
+	--eval-episodes 10 --budgets 1000000 2000000 --workers $(WORKERS)
+reference-terms: $(VENV)/.installed-benchmark
+	$(V4) --output results/reference-terms/Hopper-v4 --env Hopper-v4
+	$(V4) --output results/reference-terms/Walker2d-v4 --env Walker2d-v4 --solved-return 4335
+	$(V4) --output results/reference-terms-fixes/Hopper-v4 --env Hopper-v4 --hyperparams $(FIXES)
+	$(V4) --output results/reference-terms-fixes/Walker2d-v4 --env Walker2d-v4 --solved-return 4335 --hyperparams $(FIXES)
+	OMP_NUM_THREADS=1 $(BIN)/python -m sb3_tocla.zoo.comparison --suite --output results/benchmark-reference-fixes \
+		--envs Hopper-v5 Walker2d-v5 --algos stream_ac tocla --seeds 3 --workers $(WORKERS) --hyperparams $(FIXES)
+	$(BIN)/python -m sb3_tocla.zoo.reference_terms results/reference-terms --at 1000000 2000000
+	$(BIN)/python -m sb3_tocla.zoo.reference_terms results/reference-terms-fixes --at 1000000 2000000
+
+# GEGA against Optuna at an equal budget (docs/tuning.md): 5 study seeds of 6 arms on 3 problems, then the report
+tuners: $(VENV)/.installed-benchmark
+	for problem in mountain-car-tocla mountain-car-cacla double-pendulum; do \
+		$(BIN)/python benchmarks/tuners.py --problem $$problem --output results/tuners --seeds 5 --workers $(WORKERS) || exit 1; \
+	done
+	$(BIN)/python benchmarks/tuners.py --report results/tuners
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache docs/_build
