@@ -23,6 +23,7 @@ import torch
 torch.set_num_threads(1)
 
 from stable_baselines3 import A2C, SAC  # noqa: E402
+from stable_baselines3.common.env_util import make_vec_env  # noqa: E402
 
 from sb3_tocla import AC, CACLA, FAC, TOCLA, StreamAC  # noqa: E402
 
@@ -30,23 +31,25 @@ ENV_ID = "MountainCarContinuous-v0"
 NET = [400, 300]
 
 
-def make_models(autograd: bool, recipe: bool = False) -> dict[str, object]:
-    models: dict[str, object] = {
-        "A2C(n_steps=1)": A2C("MlpPolicy", ENV_ID, n_steps=1, seed=0, policy_kwargs=dict(net_arch=dict(pi=NET, vf=NET))),
+def make_models(autograd: bool, recipe: bool = False, ours_only: bool = False, n_envs: int = 1) -> dict[str, object]:
+    env = make_vec_env(ENV_ID, n_envs=n_envs, seed=0) if n_envs > 1 else ENV_ID
+    models: dict[str, object] = {}
+    if not ours_only:
+        models["A2C(n_steps=1)"] = A2C("MlpPolicy", env, n_steps=1, seed=0, policy_kwargs=dict(net_arch=dict(pi=NET, vf=NET)))
         # learning_starts=0: every timed step trains, as ours do
-        "SAC(train_freq=1)": SAC(
-            "MlpPolicy", ENV_ID, train_freq=1, learning_starts=0, seed=0, policy_kwargs=dict(net_arch=dict(pi=NET, qf=NET))
-        ),
-    }
+        models["SAC(train_freq=1)"] = SAC(
+            "MlpPolicy", env, train_freq=1, learning_starts=0, seed=0, policy_kwargs=dict(net_arch=dict(pi=NET, qf=NET))
+        )
     for algo in (AC, CACLA, FAC, TOCLA):
-        models[algo.__name__] = algo("MlpPolicy", ENV_ID, seed=0)
+        models[algo.__name__] = algo("MlpPolicy", env, seed=0)
     if autograd:
         for algo in (AC, CACLA, FAC, TOCLA):
-            models[f"{algo.__name__} (autograd)"] = algo("MlpPolicy", ENV_ID, seed=0, policy_kwargs=dict(fast_updates=False))
+            models[f"{algo.__name__} (autograd)"] = algo("MlpPolicy", env, seed=0, policy_kwargs=dict(fast_updates=False))
     if recipe:
         for algo in (AC, CACLA, FAC, TOCLA):
-            models[f"{algo.__name__} (recipe)"] = algo("MlpPolicy", ENV_ID, seed=0, recipe="streaming")
-        models["StreamAC"] = StreamAC("MlpPolicy", ENV_ID, seed=0)
+            models[f"{algo.__name__} (recipe)"] = algo("MlpPolicy", env, seed=0, recipe="streaming")
+        if n_envs == 1:  # StreamAC's traces follow one stream
+            models["StreamAC"] = StreamAC("MlpPolicy", env, seed=0)
     return models
 
 
@@ -66,10 +69,12 @@ def main() -> None:
     parser.add_argument(
         "--recipe", action="store_true", help="also time each algorithm with the streaming recipe, and StreamAC"
     )
+    parser.add_argument("--ours-only", action="store_true", help="leave out A2C and SAC (ratios then to the first model)")
+    parser.add_argument("--n-envs", type=int, default=1, help="environments per model (steps/s counts all of them)")
     parser.add_argument("--output", default=None, help="JSON file for the figures")
     args = parser.parse_args()
 
-    models = make_models(args.autograd, args.recipe)
+    models = make_models(args.autograd, args.recipe, args.ours_only, args.n_envs)
     for model in models.values():  # warm-up: first episode, allocator, Adam state
         model.learn(200)
     rates: dict[str, list[float]] = {name: [] for name in models}
@@ -78,9 +83,9 @@ def main() -> None:
             start = time.perf_counter()
             model.learn(args.steps, reset_num_timesteps=False)
             rates[name].append(args.steps / (time.perf_counter() - start))
-    baseline = np.array(rates["A2C(n_steps=1)"])
+    baseline = np.array(next(iter(rates.values())))
     rows = []
-    print(f"{'algorithm':24s} {'steps/s':>9s} {'x A2C':>7s}")
+    print(f"{'algorithm':24s} {'steps/s':>9s} {'x ' + next(iter(rates))[:5]:>7s}")
     for name, values in rates.items():
         ratio = float(np.median(np.array(values) / baseline))
         rows.append(dict(algorithm=name, steps_per_second=float(np.median(values)), ratio_to_a2c=ratio, rounds=values))

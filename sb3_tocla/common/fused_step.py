@@ -362,7 +362,8 @@ class FusedStep:
         actions, learned, finite, self._acted_std, means = _act(
             self._acted, noise, sigma, self._sampled, self._low, self._high, self._actor_plain
         )
-        check_finite(finite, "actor", "its output is", means, step, hint=False)
+        if not finite:
+            check_finite(finite, "actor", "its output is", means, step, hint=False)
         return actions, learned
 
     def learn(
@@ -373,6 +374,7 @@ class FusedStep:
         reward_list: list[float],
         new_obs: np.ndarray,
         next_obs: np.ndarray,
+        dones: np.ndarray,
         terminated: list[bool],
         truncated: list[bool],
         step: int,
@@ -387,6 +389,7 @@ class FusedStep:
         :param reward_list: the same as a list
         :param new_obs: the raw S' the env returned (the statistics take it)
         :param next_obs: the raw S' to bootstrap from (the terminal observation where a time limit's end is bootstrapped)
+        :param dones: whether the episode ended (terminated or truncated)
         :param terminated: whether V(S') counts as 0
         :param truncated: the episode was cut, not terminated
         :param step: the step's number, for an error's message

@@ -87,6 +87,7 @@ class PythonStep:
         reward_list: list[float],
         new_obs: np.ndarray,
         next_obs: np.ndarray,
+        dones: np.ndarray,
         terminated: list[bool],
         truncated: list[bool],
         step: int,
@@ -101,6 +102,7 @@ class PythonStep:
         :param reward_list: the same as a list
         :param new_obs: the S' the env returned (the next episode's first where one ended): the statistics take it
         :param next_obs: the S' to bootstrap from (the terminal observation where a time limit's end is bootstrapped)
+        :param dones: where an episode ended, shape (n_envs,) (terminated or truncated)
         :param terminated: whether V(S') counts as 0, per env
         :param truncated: whether the episode was cut short (and S' is bootstrapped), per env
         :param step: the step's number, for an error's message
@@ -113,7 +115,6 @@ class PythonStep:
         if state.running_statistics:
             learner.policy.update_observation_statistics(new_obs)
         if state.reward_scaler is not None:
-            dones = np.array([t or c for t, c in zip(terminated, truncated, strict=True)])
             reward_list = state.reward_scaler.scale(rewards, dones).tolist()
         next_values, finite = learner.values(np.concatenate([next_obs, *heads]) if reuse else next_obs)
         check_finite(finite, "critic", "V(S') is", next_values[:n_envs], step, hint=False)

@@ -77,20 +77,23 @@ class StepShell(BaseAlgorithm):
         # truncation, where the VecEnv has already reset and S_{t+1} is the terminal observation
         # (with bootstrap_time_limits=False a truncation counts as a termination).
         done_list = dones.tolist()
-        terminated = list(done_list)
         next_obs = new_obs
-        if True in done_list and self.bootstrap_time_limits:
+        # no episode ended (most steps): every entry False, one list for both (the engines only read them)
+        terminated = truncated = done_list
+        if True in done_list:
+            terminated, truncated = list(done_list), [False] * n_envs
             for i in range(n_envs):
-                if done_list[i] and infos[i].get("TimeLimit.truncated", False):
+                if done_list[i] and self.bootstrap_time_limits and infos[i].get("TimeLimit.truncated", False):
                     if next_obs is new_obs:
                         next_obs = new_obs.copy()
-                    terminated[i] = False
+                    terminated[i], truncated[i] = False, True
                     next_obs[i] = infos[i]["terminal_observation"]
                     if not np.isfinite(next_obs[i]).all():
                         assert self.env is not None
                         refuse_env_output(self.env, next_obs, rewards, self.num_timesteps, "terminal observation")
-        truncated = [done_list[i] and not terminated[i] for i in range(n_envs)]
-        engine.learn(obs, learned_actions, rewards, reward_list, new_obs, next_obs, terminated, truncated, self.num_timesteps)
+        engine.learn(
+            obs, learned_actions, rewards, reward_list, new_obs, next_obs, dones, terminated, truncated, self.num_timesteps
+        )
 
         self._end_step(done_list, log_interval)
         return self._finish_step(new_obs, dones, callback, locals())
