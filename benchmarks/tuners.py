@@ -38,7 +38,6 @@ import math
 import os
 import sys
 import time
-import warnings
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
@@ -440,15 +439,15 @@ def report(folder: Path) -> str:
                 curves.append(np.where(idx >= 0, best[np.maximum(idx, 0)], np.nan))
             curves_array = np.array(curves, dtype=float)
             curves_array[~np.isfinite(curves_array)] = np.nan  # before a study's first exact fitness
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)  # the grid's points before every study's first
-                median = np.nanmedian(curves_array, axis=0)
-                quartiles = np.nanpercentile(curves_array, [25, 75], axis=0)
+            # drawn from the step at which every study of the arm has a best (a median of the studies that
+            # have one would rise as the slower ones join)
+            median = np.median(curves_array, axis=0)
+            quartiles = np.percentile(curves_array, [25, 75], axis=0)
             axis.plot(grid, median, label=arm)
             axis.fill_between(grid, quartiles[0], quartiles[1], alpha=0.15)
         axis.set_xlabel("environment steps")
         axis.set_ylabel("best fitness so far (lower is better)")
-        axis.set_title(f"{name}: median and interquartile range over study seeds")
+        axis.set_title(f"{name}: median and interquartile range over study seeds", fontsize=10)
         axis.legend()
         figure.tight_layout()
         figure.savefig(folder / f"{name}.png", dpi=100)
