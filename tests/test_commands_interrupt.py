@@ -216,9 +216,10 @@ def test_tune_stops_on_ctrl_c_and_resumes(tmp_path, site, group, signum):
 
 @pytest.mark.parametrize("workers", [1, 2], ids=["one-study-at-a-time", "studies-in-parallel"])
 def test_optimise_stops_on_ctrl_c_and_resumes(tmp_path, site, workers):
-    # smoke: one study per algorithm, one run per genome; with 2 workers, 2 studies at a time
+    # smoke: one study per algorithm, one run per genome; with 2 workers, 2 studies at a time (and one
+    # study more than the workers, which must not start after the interrupt)
     output = tmp_path / "experiment"
-    algos = ["AC", "CACLA", "FAC"]
+    algos = ["AC", "CACLA", "FAC"][: workers + 1]
     argv = ["-m", "sb3_tocla.experiments", "optimise", "--preset", "smoke", "--algos", *algos, "--output", str(output),
             "--workers", str(workers), *TINY_MODELS, "--verbose", "0"]  # fmt: skip
     checkpoints = {a: output / "optimise" / a / "run_00" / "checkpoint.jsonl" for a in algos}
