@@ -122,7 +122,7 @@ def test_the_reference_terms_command_reads_a_comparison(tmp_path, capsys):
     (log.parent / "run.json").write_text(json.dumps({"wall_time_s": 10.0, "steps": 100_000, "steps_per_s": 1e4}))
     reference_terms_main([str(tmp_path), "--at", "100000"])
     table = (tmp_path / "reference_terms.md").read_text()
-    assert "| Hopper-v4 | stream_ac | 100,000 | 400 ± 0 (1) | 800 ± 0 (1) | 0 | 2,173 |" in table
+    assert "| Hopper-v4 | stream_ac | 100,000 | 400 ± 0 (1) | 800 ± 0 (1) | 0: 400 | 2,173 |" in table
     assert table in capsys.readouterr().out + "\n"
     with pytest.raises(SystemExit, match="no finished run"):
         reference_terms_main([str(tmp_path), "--at", "2000000"])

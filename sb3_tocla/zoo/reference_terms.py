@@ -49,7 +49,8 @@ def reference_table(
 ) -> list[str]:
     """
     The table's lines: per task, algorithm and step count, the last bin's mean training return and
-    the deterministic evaluation there, each as mean ± 95% t half-width (seeds), and the reference's figure.
+    the deterministic evaluation there, each as mean ± 95% t half-width (seeds), each seed's training
+    return, and the reference's figure.
 
     :param folder: the folder of the tasks' comparison folders
     :param envs: the tasks (None: every task folder in ``folder``)
@@ -59,7 +60,7 @@ def reference_table(
     tasks = list(envs) if envs else sorted(p.name for p in folder.iterdir() if (p / "comparison.json").exists())
     lines = [
         f"| task | algorithm | steps | training return, last {REFERENCE_BIN:,}-step bin | deterministic evaluation "
-        "| seeds | reference |",
+        "| seeds: their training return | reference |",
         "|---|---|---|---|---|---|---|",
     ]
     for env in tasks:
@@ -72,9 +73,10 @@ def reference_table(
                 training = [last_bin_return(run["curve"], steps) for run in done]
                 evaluation = [eval_at(run["eval_steps"], run["eval_returns"], steps) for run in done]
                 figure = _reference(env)
+                by_seed = ", ".join(f"{run['seed']}: {value:,.0f}" for run, value in zip(done, training, strict=True))
                 lines.append(
-                    f"| {env} | {algo} | {steps:,} | {_cell(training)} | {_cell(evaluation)} | "
-                    f"{', '.join(str(run['seed']) for run in done)} | {'-' if figure is None else f'{figure:,.0f}'} |"
+                    f"| {env} | {algo} | {steps:,} | {_cell(training)} | {_cell(evaluation)} | {by_seed} | "
+                    f"{'-' if figure is None else f'{figure:,.0f}'} |"
                 )
     return lines
 
