@@ -6,7 +6,7 @@ same machine load. It prints, per model, the median steps/s of each tree and the
 per-round ratios after / before. Make the baseline tree with ``git worktree add /tmp/base <commit>``.
 
     python benchmarks/checkouts.py --before /tmp/base --after . --rounds 7 --steps 3000 --autograd
-    python benchmarks/checkouts.py --before /tmp/base --after . --rounds 11 --steps 3000 --recipe --ours-only --n-envs 1 2
+    python benchmarks/checkouts.py --before /tmp/base --after . --rounds 11 --steps 10000 --recipe --ours-only --n-envs 1 2
 """
 
 from __future__ import annotations
@@ -52,7 +52,9 @@ def main() -> None:
     parser.add_argument("--before", type=Path, required=True, help="the baseline source tree")
     parser.add_argument("--after", type=Path, required=True, help="the changed source tree")
     parser.add_argument("--rounds", type=int, default=5)
-    parser.add_argument("--steps", type=int, default=2000, help="steps per timed learn() call")
+    parser.add_argument(
+        "--steps", type=int, default=2000, help="steps per timed learn() call (use 10,000: shorter calls are too noisy here)"
+    )
     parser.add_argument("--autograd", action="store_true", help="also time fast_updates=False")
     parser.add_argument("--recipe", action="store_true", help="also time the streaming recipe and StreamAC")
     parser.add_argument("--ours-only", action="store_true", help="leave out SB3's A2C and SAC (SAC takes most of a round)")

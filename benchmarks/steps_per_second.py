@@ -83,12 +83,21 @@ def main() -> None:
             start = time.perf_counter()
             model.learn(args.steps, reset_num_timesteps=False)
             rates[name].append(args.steps / (time.perf_counter() - start))
-    baseline = np.array(next(iter(rates.values())))
+    baseline_name = next(iter(rates))  # A2C, or the first of ours with --ours-only
+    baseline = np.array(rates[baseline_name])
     rows = []
-    print(f"{'algorithm':24s} {'steps/s':>9s} {'x ' + next(iter(rates))[:5]:>7s}")
+    print(f"{'algorithm':24s} {'steps/s':>9s} {'x ' + baseline_name[:5]:>7s}")
     for name, values in rates.items():
         ratio = float(np.median(np.array(values) / baseline))
-        rows.append(dict(algorithm=name, steps_per_second=float(np.median(values)), ratio_to_a2c=ratio, rounds=values))
+        rows.append(
+            dict(
+                algorithm=name,
+                steps_per_second=float(np.median(values)),
+                ratio_to_a2c=ratio,
+                ratio_to=baseline_name,
+                rounds=values,
+            )
+        )
         print(f"{name:24s} {np.median(values):9.0f} {ratio:7.2f}")
     if args.output:
         import numba
