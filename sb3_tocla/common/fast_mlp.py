@@ -246,7 +246,7 @@ def _train_mean(
             grad[b, k] = w * diff * half_range[k] * (np.float32(1.0) - t * t)
         loss += sample_weights[b] * 0.5 * sq
     loss /= denominator
-    if all_finite(np.array([loss])):
+    if np.isfinite(loss):
         _backward_adam(
             weights, biases, exp_avgs_w, exp_avg_sqs_w, exp_avgs_b, exp_avg_sqs_b, steps, outs, grad, activation,
             lr, beta1, beta2, eps,
