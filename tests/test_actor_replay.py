@@ -66,9 +66,9 @@ def test_actor_learns_only_at_episode_ends(algo):
     assert model._n_actor_updates > 0 and len(model._actor_replay) >= 290
 
 
-def replay_return_on_move_to_target(algo, **replay) -> float:
-    # the mean return of 50 deterministic episodes after 3,000 steps of learning with replay.
-    # Episodes of 10 steps: 20 replay steps of 32 samples per episode is plenty (and keeps the test quick).
+def replay_return_on_move_to_target(algo, steps=3000, gradient_steps=20, **replay) -> float:
+    # the mean return of 50 deterministic episodes after `steps` of learning with replay (untrained:
+    # -4 to -6). Episodes of 10 steps: `gradient_steps` replay steps of 32 samples per episode.
     # MoveToTarget's time limit only cuts an endless task short: bootstrapping is the right treatment
     model = algo(
         "MlpPolicy",
@@ -76,18 +76,19 @@ def replay_return_on_move_to_target(algo, **replay) -> float:
         seed=0,
         exploration_std=0.5,
         policy_kwargs=SMALL_NET,
-        replay_gradient_steps=20,
+        replay_gradient_steps=gradient_steps,
         bootstrap_time_limits=True,
         **replay,
     )
-    model.learn(3000)
+    model.learn(steps)
     after, _ = evaluate_policy(model, Monitor(MoveToTarget()), n_eval_episodes=50, deterministic=True)
     return after
 
 
 @pytest.mark.parametrize("algo", [CACLA, TOCLA])
 def test_replay_actor_learns_move_to_target(algo):
-    after = replay_return_on_move_to_target(algo, **REPLAY)
+    # 2,000 steps and 10 replay steps an episode: -0.50 to -0.54 at seeds 0-2 for both (3,000 and 20: -0.50 to -0.82)
+    after = replay_return_on_move_to_target(algo, steps=2000, gradient_steps=10, **REPLAY)
     assert after > -1.2, f"{algo.__name__} return {after:.2f}"
 
 
