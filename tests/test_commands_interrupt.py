@@ -49,7 +49,7 @@ if os.environ.get("SLOW_STEP"):
         env_class.step = _slowed(env_class.step)
 """
 
-TINY = json.dumps({"policy_kwargs": {"net_arch": [8]}})
+TINY = json.dumps({"policy_kwargs": {"net_arch": [8, 8]}})
 # the smoke preset's models with the same small networks (the paper's 400-300 ones cost time and test nothing more here)
 TINY_MODELS = ["--kwargs", TINY]
 

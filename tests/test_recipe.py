@@ -520,7 +520,7 @@ def test_recipe_with_the_time_feature_wrapper():
 
 
 def test_stream_ac_traces_reset_at_episode_ends(monkeypatch):
-    model = StreamAC("MlpPolicy", move_env(max_steps=5), seed=0, policy_kwargs=dict(net_arch=[8]))
+    model = StreamAC("MlpPolicy", move_env(max_steps=5), seed=0, policy_kwargs=dict(net_arch=[8, 8]))
     ended = []
 
     def wrap(learner):
