@@ -92,7 +92,8 @@ def problems() -> dict[str, Problem]:
             ("actor_learning_rate", 0.05, 5.0, "log"),
             ("critic_learning_rate", 0.05, 5.0, "log"),
             ("td_lambda", 0.0, 1.0, "linear"),
-            ("exploration_std", 0.05, 2.0, "log"),
+            # from the recipe's floor (exploration_std_min 0.1: a start below it is refused by the constructor)
+            ("exploration_std", 0.1, 2.0, "log"),
         ),
         600,
         2,

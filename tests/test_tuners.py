@@ -77,3 +77,18 @@ def test_the_report_has_a_row_per_arm_and_a_figure(smoke_records):
 def test_an_unknown_arm_is_refused():
     with pytest.raises(ValueError, match="arm must be one of"):
         tuners.study(PROBLEM, "hyperband", 0)
+
+
+@pytest.mark.parametrize("name", sorted(tuners.problems()))
+def test_every_corner_of_a_problems_search_space_is_a_model_the_algorithm_accepts(name):
+    # a genome the constructor refuses would end an Optuna study with an error (a start of the exploration
+    # sigma below the recipe's floor did); the env does not take part in the arguments' checks
+    import itertools
+
+    from sb3_tocla import registry
+
+    problem = tuners.problems()[name]
+    algorithm = registry.ALGORITHMS[problem.algo].algorithm_class
+    for corner in itertools.product(*[(low, high) for _, low, high, _ in problem.genes]):
+        genome = {gene[0]: value for gene, value in zip(problem.genes, corner, strict=True)}
+        algorithm("MlpPolicy", "Pendulum-v1", **problem.fixed_kwargs, **genome)
