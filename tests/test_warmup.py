@@ -10,7 +10,6 @@ from sb3_tocla.warmup import warm_up
 
 # a fresh process on the warmed cache: a model of the warmed settings on another task, with 1 env and 2
 FIRST_LEARN = """
-import sys
 import torch
 torch.set_num_threads(1)
 from stable_baselines3.common.env_util import make_vec_env
