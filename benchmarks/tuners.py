@@ -5,7 +5,10 @@ return and the mean learning curve of whole runs, Equ. 16) over the same search 
 run seeds of evaluation i, repeat r given by ``gega.fitness.run_seed(study_seed, i, r)`` in every
 arm, until it has used its budget of **environment steps** (the cost a user pays: a pruned arm
 evaluates more genomes for the same steps). A study checks the budget before every learning run,
-so it overshoots it by at most one run. The arms:
+so it overshoots it by at most one run. A run that raises (a constructor refusing a genome, a
+divergence) fails its genome in every arm, as ``gega.run`` does: the worst fitness for GEGA, a
+``FAIL`` trial for Optuna; the study goes on, and its record lists each failure with its error
+(the steps the run took before it raised are not known, so not counted). The arms:
 
 - ``gega``: the paper's GEGA with exact shared-bound pruning (a child's runs stop once they prove
   it cannot be accepted; the runs of a genome, one after the other here, bound it together);
@@ -144,6 +147,7 @@ class _Ledger:
         self.seeds: list[int] = []
         self.trajectory: list[tuple[int, float]] = []  # (steps so far, best exact fitness so far)
         self.best: tuple[float, dict[str, float]] | None = None
+        self.failures: list[dict[str, Any]] = []  # the genomes whose runs raised, with the error
 
     def before_run(self) -> None:
         if self.steps >= self.budget:
@@ -160,6 +164,13 @@ class _Ledger:
         if fitness is not None and math.isfinite(fitness) and (self.best is None or fitness < self.best[0]):
             self.best = (fitness, dict(genome))
         self.trajectory.append((self.steps, math.inf if self.best is None else self.best[0]))
+
+    def failed(self, genome: dict[str, float], seed: int, error: Exception) -> None:
+        """A run of the genome raised: the genome's evaluation failed (its steps are not known)."""
+        self.runs += 1
+        self.seeds.append(seed)
+        self.failures.append({"genome": dict(genome), "seed": seed, "error": f"{type(error).__name__}: {error}"})
+        self.evaluated(genome, None)
 
 
 class _EarlierRuns:
@@ -197,15 +208,26 @@ def _gega_study(problem: Problem, seed: int, ledger: _Ledger, prune: bool) -> No
             if prune:
                 stop_at = ga.worst_fitness if candidate.pruned or candidate.stop_at is None else candidate.stop_at
             results: list[Any] = []
+            failed = False
             for repeat in range(problem.repeats):
                 ledger.before_run()
                 run_seed_ = run_seed(seed, candidate.index, repeat)
                 earlier = [r.result if isinstance(r, gega.Pruned) else r for r in results]
-                result = fitness.run(genome, run_seed_, stop_at, _EarlierRuns(earlier))
+                try:
+                    result = fitness.run(genome, run_seed_, stop_at, _EarlierRuns(earlier))
+                except gega.PruningError:
+                    raise  # B is not a bound of the returns: the problem is wrong, not the genome
+                except Exception as error:
+                    ledger.failed(genome, run_seed_, error)
+                    failed = True
+                    break
                 ledger.ran(result.result if isinstance(result, gega.Pruned) else result, run_seed_)
                 results.append(result)
                 if isinstance(result, gega.Pruned):
                     break  # its bound alone settles the genome (the runs not started count 0 in it): exact
+            if failed:
+                ga.tell(candidate.index, math.inf)  # a failed evaluation: the worst fitness
+                continue
             value = fitness.combine(results)
             pruned = any(isinstance(r, gega.Pruned) for r in results)
             ledger.evaluated(genome, None if pruned else value)
@@ -246,11 +268,17 @@ def _optuna_study(problem: Problem, seed: int, ledger: _Ledger, arm: str) -> Non
             return state["pruned"]
 
         results = []
+        failed = False
         try:
             for repeat in range(problem.repeats):
                 ledger.before_run()
                 run_seed_ = run_seed(seed, trial.number, repeat)
-                result = _run(fitness, genome, run_seed_, report if arm == "tpe-median" else None)
+                try:
+                    result = _run(fitness, genome, run_seed_, report if arm == "tpe-median" else None)
+                except Exception as error:
+                    ledger.failed(genome, run_seed_, error)
+                    failed = True
+                    break
                 ledger.ran(result, run_seed_)
                 if state["pruned"]:
                     break
@@ -260,6 +288,9 @@ def _optuna_study(problem: Problem, seed: int, ledger: _Ledger, arm: str) -> Non
         except _Budget:
             study.tell(trial, state=optuna.trial.TrialState.FAIL)  # cut by the budget: not a genome evaluated
             raise
+        if failed:
+            study.tell(trial, state=optuna.trial.TrialState.FAIL)  # a failed evaluation
+            continue
         if state["pruned"]:
             study.tell(trial, state=optuna.trial.TrialState.PRUNED)
             ledger.evaluated(genome, None)
@@ -336,6 +367,7 @@ def study(problem: Problem, arm: str, seed: int, held_out_seeds: tuple[int, ...]
         "trajectory": ledger.trajectory,
         "best_fitness": None if ledger.best is None else ledger.best[0],
         "best_genome": None if ledger.best is None else ledger.best[1],
+        "failures": ledger.failures,
     }
     if ledger.best is not None:
         start = time.perf_counter()
@@ -359,7 +391,10 @@ def _study_job(problem: Problem, arm: str, seed: int, output: str) -> str:
 
 
 def run_studies(problem: Problem, arms: tuple[str, ...], seeds: range, output: Path, workers: int = 1) -> list[Path]:
-    """Every (arm, seed) study not yet recorded, seed by seed, ``workers`` at a time (one process each)."""
+    """
+    Every (arm, seed) study not yet recorded, seed by seed, ``workers`` at a time (one process each).
+    A study that raises is reported and not recorded, the others go on; then SystemExit names it.
+    """
     todo = []
     for s in seeds:
         for arm in arms:
@@ -369,11 +404,17 @@ def run_studies(problem: Problem, arms: tuple[str, ...], seeds: range, output: P
             elif json.loads(path.read_text())["budget"] != problem.budget:
                 raise SystemExit(f"{path} is a study of another budget than {problem.budget:,}: choose another --output")
     done = []
+    broken = []
     with ProcessPoolExecutor(max(1, workers)) as pool:
         futures = {pool.submit(_study_job, problem, arm, s, str(output)): (arm, s) for arm, s in todo}
         for future in as_completed(futures):
             arm, s = futures[future]
-            path = Path(future.result())
+            try:
+                path = Path(future.result())
+            except Exception as error:  # the other studies go on; this one is not recorded, and runs again
+                print(f"{problem.name} {arm} seed {s}: failed, not recorded: {type(error).__name__}: {error}", flush=True)
+                broken.append(f"{arm} seed {s}")
+                continue
             record = json.loads(path.read_text())
             held = record.get("held_out", {}).get("fitness")
             print(
@@ -382,6 +423,8 @@ def run_studies(problem: Problem, arms: tuple[str, ...], seeds: range, output: P
                 flush=True,
             )
             done.append(path)
+    if broken:
+        raise SystemExit(f"{len(broken)} studies of {problem.name} failed ({', '.join(broken)}); the others are recorded")
     return done
 
 
@@ -446,6 +489,10 @@ def report(folder: Path) -> str:
             quartiles = np.percentile(curves_array, [25, 75], axis=0)
             axis.plot(grid, median, label=arm)
             axis.fill_between(grid, quartiles[0], quartiles[1], alpha=0.15)
+        failed = {arm: sum(len(r.get("failures", [])) for r in arms.get(arm, [])) for arm in ARMS}
+        if any(failed.values()):
+            counts = ", ".join(f"{arm} {n}" for arm, n in failed.items() if n)
+            lines += ["", f"Genomes whose runs raised (the worst fitness; the steps before the error not counted): {counts}."]
         axis.set_xlabel("environment steps")
         axis.set_ylabel("best fitness so far (lower is better)")
         axis.set_title(f"{name}: median and interquartile range over study seeds", fontsize=10)

@@ -74,6 +74,28 @@ def test_the_report_has_a_row_per_arm_and_a_figure(smoke_records):
     assert (output / f"{PROBLEM.name}.png").stat().st_size > 0
 
 
+@pytest.mark.parametrize("arm", ["gega", "tpe"])
+def test_a_genome_whose_run_raises_fails_and_the_study_goes_on(arm):
+    # gamma in [0.5, 1.5]: about half the genomes are refused by the constructor (gamma must be in [0, 1]);
+    # GEGA gives them the worst fitness and Optuna a FAIL trial, and the study spends its budget on the rest
+    genes = (*PROBLEM.genes, ("gamma", 0.5, 1.5, "linear"))
+    record = tuners.study(replace(PROBLEM, genes=genes, budget=6 * RUN_STEPS), arm, 0)
+    assert record["failures"], "no genome failed: the test does not test"
+    for failure in record["failures"]:
+        assert failure["genome"]["gamma"] > 1.0 and "gamma must be a number in [0.0, 1.0]" in failure["error"]
+    assert record["steps"] >= 6 * RUN_STEPS and record["best_genome"]["gamma"] <= 1.0
+    assert record["genomes"] > len(record["failures"])
+
+
+def test_a_study_that_raises_is_not_recorded_and_the_queue_goes_on(tmp_path, capsys):
+    problem = replace(PROBLEM, budget=RUN_STEPS)
+    with pytest.raises(SystemExit, match=r"1 studies of smoke failed \(hyperband seed 0\)"):
+        tuners.run_studies(problem, ("hyperband", "random"), range(1), tmp_path)
+    assert (tmp_path / "smoke" / "random" / "seed_0.json").exists()
+    assert not (tmp_path / "smoke" / "hyperband").exists()
+    assert "hyperband seed 0: failed, not recorded: ValueError: arm must be one of" in capsys.readouterr().out
+
+
 def test_an_unknown_arm_is_refused():
     with pytest.raises(ValueError, match="arm must be one of"):
         tuners.study(PROBLEM, "hyperband", 0)
