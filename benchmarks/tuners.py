@@ -459,8 +459,9 @@ def report(folder: Path) -> str:
         lines += [
             f"### {name}",
             "",
-            "| arm | studies | held-out fitness (mean, 95% CI) | study's best fitness | genomes | steps | wall (s) |",
-            "|---|---|---|---|---|---|---|",
+            "| arm | studies | held-out fitness (mean, 95% CI) | held-out mean return | study's best fitness "
+            "| genomes | steps | wall (s) |",
+            "|---|---|---|---|---|---|---|---|",
         ]
         figure, axis = plt.subplots(figsize=(7, 4))
         for arm in ARMS:
@@ -471,6 +472,7 @@ def report(folder: Path) -> str:
             mean, low, high = _interval(held)
             lines.append(
                 f"| {arm} | {len(records)} | {mean:,.0f} [{low:,.0f}, {high:,.0f}] "
+                f"| {np.mean([r['held_out']['mean_return'] for r in records]):,.1f} "
                 f"| {np.mean([r['best_fitness'] for r in records]):,.0f} | {np.mean([r['genomes'] for r in records]):.1f} "
                 f"| {np.mean([r['steps'] for r in records]):,.0f} | {np.mean([r['wall_s'] for r in records]):,.0f} |"
             )
