@@ -331,6 +331,40 @@ def held_out(problem: Problem, genome: dict[str, float], seeds: tuple[int, ...] 
     }
 
 
+def default_genome(problem: Problem) -> dict[str, float]:
+    """The values the algorithm takes for the problem's genes when none is given (its settings' defaults)."""
+    from sb3_tocla import registry
+
+    model = registry.ALGORITHMS[problem.algo].algorithm_class(
+        "MlpPolicy", problem.env_id, **problem.fixed_kwargs, device="cpu"
+    )
+    return {name: float(getattr(model, name)) for name, *_ in problem.genes}
+
+
+def untuned(problem: Problem, output: Path) -> dict[str, Any]:
+    """
+    The held-out fitness of :func:`default_genome`, the score to beat, written once to
+    ``<output>/<problem>/defaults.json`` (read back on a rerun).
+    """
+    path = output / problem.name / "defaults.json"
+    if path.exists():
+        return json.loads(path.read_text())
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        genome = default_genome(problem)
+        start = time.perf_counter()
+        record = {"problem": problem.name, "genome": genome, "held_out": held_out(problem, genome)}
+        record["held_out"]["wall_s"] = time.perf_counter() - start
+    finally:
+        torch.set_num_threads(threads)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(record, indent=1))
+    return record
+
+
 def study(problem: Problem, arm: str, seed: int, held_out_seeds: tuple[int, ...] = HELD_OUT_SEEDS) -> dict[str, Any]:
     """
     One study of ``arm`` on ``problem`` to its budget, then its best genome on the held-out seeds.
@@ -392,7 +426,8 @@ def _study_job(problem: Problem, arm: str, seed: int, output: str) -> str:
 
 def run_studies(problem: Problem, arms: tuple[str, ...], seeds: range, output: Path, workers: int = 1) -> list[Path]:
     """
-    Every (arm, seed) study not yet recorded, seed by seed, ``workers`` at a time (one process each).
+    Every (arm, seed) study not yet recorded, seed by seed, ``workers`` at a time (one process each),
+    then :func:`untuned` (the algorithm's own settings on the held-out seeds) if not yet recorded.
     A study that raises is reported and not recorded, the others go on; then SystemExit names it.
     """
     todo = []
@@ -423,6 +458,7 @@ def run_studies(problem: Problem, arms: tuple[str, ...], seeds: range, output: P
                 flush=True,
             )
             done.append(path)
+    untuned(problem, output)
     if broken:
         raise SystemExit(f"{len(broken)} studies of {problem.name} failed ({', '.join(broken)}); the others are recorded")
     return done
@@ -491,6 +527,13 @@ def report(folder: Path) -> str:
             quartiles = np.percentile(curves_array, [25, 75], axis=0)
             axis.plot(grid, median, label=arm)
             axis.fill_between(grid, quartiles[0], quartiles[1], alpha=0.15)
+        defaults = folder / name / "defaults.json"
+        if defaults.exists():
+            record = json.loads(defaults.read_text())
+            lines.append(
+                f"| untuned (the algorithm's defaults) | - | {record['held_out']['fitness']:,.0f} "
+                f"| {record['held_out']['mean_return']:,.1f} | - | - | - | - |"
+            )
         failed = {arm: sum(len(r.get("failures", [])) for r in arms.get(arm, [])) for arm in ARMS}
         if any(failed.values()):
             counts = ", ".join(f"{arm} {n}" for arm, n in failed.items() if n)

@@ -72,6 +72,23 @@ def test_the_report_has_a_row_per_arm_and_a_figure(smoke_records):
     for arm in tuners.ARMS:
         assert f"| {arm} | 1 |" in text
     assert (output / f"{PROBLEM.name}.png").stat().st_size > 0
+    # the score to beat: the algorithm's own settings on the same held-out seeds
+    untuned = json.loads((output / PROBLEM.name / "defaults.json").read_text())
+    assert untuned["genome"] == tuners.default_genome(PROBLEM)
+    assert untuned["held_out"]["steps"] == len(tuners.HELD_OUT_SEEDS) * RUN_STEPS
+    assert f"| untuned (the algorithm's defaults) | - | {untuned['held_out']['fitness']:,.0f} |" in text
+
+
+def test_the_untuned_genome_is_what_the_algorithm_takes_by_default():
+    from sb3_tocla.experiments.paper import TABLE_III
+
+    problems = tuners.problems()
+    assert tuners.default_genome(problems["double-pendulum"]) == {  # the streaming recipe's
+        "actor_learning_rate": 1.0, "critic_learning_rate": 1.0, "td_lambda": 0.8, "exploration_std": 0.5
+    }  # fmt: skip
+    for algo in ("TOCLA", "CACLA"):  # the paper's Table III (the means of its tuned values)
+        expected = {name: mean for name, (mean, _) in TABLE_III[algo].items()}
+        assert tuners.default_genome(problems[f"mountain-car-{algo.lower()}"]) == pytest.approx(expected)
 
 
 @pytest.mark.parametrize("arm", ["gega", "tpe"])
