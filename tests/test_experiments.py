@@ -38,12 +38,8 @@ def table(path):
 @pytest.mark.slow
 def test_smoke_preset_end_to_end(tmp_path, capsys):
     out = tmp_path / "smoke"
-    # with small networks through --kwargs: the commands, the runs and the report are what is tested here
-    # (the paper's 400-300 networks learn in test_mountain_car)
-    tiny = ["--kwargs", json.dumps({"policy_kwargs": {"net_arch": [8, 8]}})]
-    assert cli.main(["optimise", "--preset", "smoke", "--output", str(out), *tiny, "--verbose", "0"]) == 0
-    learn = ["learn", "--preset", "smoke", "--output", str(out), "--values", "optimised", *tiny, "--verbose", "0"]
-    assert cli.main(learn) == 0
+    assert cli.main(["optimise", "--preset", "smoke", "--output", str(out), "--verbose", "0"]) == 0
+    assert cli.main(["learn", "--preset", "smoke", "--output", str(out), "--values", "optimised", "--verbose", "0"]) == 0
     assert "learn: 8 runs finished now" in capsys.readouterr().out
     assert cli.main(["report", "--output", str(out)]) == 0
 
@@ -77,9 +73,9 @@ def test_smoke_preset_end_to_end(tmp_path, capsys):
 
     # run again: everything is there, nothing runs
     capsys.readouterr()
-    assert cli.main(learn) == 0
+    assert cli.main(["learn", "--preset", "smoke", "--output", str(out), "--values", "optimised", "--verbose", "0"]) == 0
     assert "0 runs finished now, 8 already done" in capsys.readouterr().out
-    assert cli.main(["optimise", "--preset", "smoke", "--output", str(out), *tiny, "--verbose", "0"]) == 0
+    assert cli.main(["optimise", "--preset", "smoke", "--output", str(out), "--verbose", "0"]) == 0
     assert "0 runs finished now, 4 already done" in capsys.readouterr().out
 
 

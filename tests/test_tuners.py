@@ -83,7 +83,9 @@ def test_the_untuned_genome_is_what_the_algorithm_takes_by_default():
     from sb3_tocla.experiments.paper import TABLE_III
 
     problems = tuners.problems()
-    assert tuners.default_genome(problems["double-pendulum"]) == {  # the streaming recipe's
+    # on Pendulum-v1: the settings' defaults do not depend on the task (and MuJoCo is the benchmark extra's)
+    pendulum = replace(problems["double-pendulum"], env_id="Pendulum-v1")
+    assert tuners.default_genome(pendulum) == {  # the streaming recipe's
         "actor_learning_rate": 1.0, "critic_learning_rate": 1.0, "td_lambda": 0.8, "exploration_std": 0.5
     }  # fmt: skip
     for algo in ("TOCLA", "CACLA"):  # the paper's Table III (the means of its tuned values)
