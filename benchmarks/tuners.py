@@ -319,15 +319,17 @@ def _run(
 
 
 def held_out(problem: Problem, genome: dict[str, float], seeds: tuple[int, ...] = HELD_OUT_SEEDS) -> dict[str, Any]:
-    """The fitness of ``genome`` over runs of ``seeds`` (Equ. 16 with n = len(seeds)), and the runs' steps."""
+    """The fitness of ``genome`` over runs of ``seeds`` (Equ. 16 with n = len(seeds)), the runs' steps and their wall time."""
     from sb3_tocla.tuning import area_to_best
 
     fitness = _fitness(problem)
+    start = time.perf_counter()
     runs = [_run(fitness, genome, seed, None) for seed in seeds]
     return {
         "fitness": area_to_best([r["returns"] for r in runs], problem.best),
         "mean_return": float(np.mean([np.mean(r["returns"]) for r in runs])),
         "steps": int(sum(r["steps"] for r in runs)),
+        "wall_s": time.perf_counter() - start,
     }
 
 
@@ -349,17 +351,8 @@ def untuned(problem: Problem, output: Path) -> dict[str, Any]:
     path = output / problem.name / "defaults.json"
     if path.exists():
         return json.loads(path.read_text())
-    import torch
-
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        genome = default_genome(problem)
-        start = time.perf_counter()
-        record = {"problem": problem.name, "genome": genome, "held_out": held_out(problem, genome)}
-        record["held_out"]["wall_s"] = time.perf_counter() - start
-    finally:
-        torch.set_num_threads(threads)
+    genome = default_genome(problem)  # (each run sets one torch thread itself)
+    record = {"problem": problem.name, "genome": genome, "held_out": held_out(problem, genome)}
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(record, indent=1))
     return record
@@ -404,9 +397,7 @@ def study(problem: Problem, arm: str, seed: int, held_out_seeds: tuple[int, ...]
         "failures": ledger.failures,
     }
     if ledger.best is not None:
-        start = time.perf_counter()
         record["held_out"] = held_out(problem, ledger.best[1], held_out_seeds)
-        record["held_out"]["wall_s"] = time.perf_counter() - start
     return record
 
 
